@@ -1,0 +1,39 @@
+# The README's main job: the `small` network on data/quickstart (made by `rig-data synth`),
+# at most 10 minutes on 2 CPU cores, a line of validation metrics after every validation.
+seed_everything: 0
+model: model/small.yaml
+data:
+  train: data/quickstart
+  val: data/quickstart
+  test: data/quickstart
+  batch_size: 16
+  num_workers: 1
+  batches_per_epoch: 250
+  pose_probability: 0.5
+  max_angle: 45.0
+trainer:
+  accelerator: cpu
+  devices: 1
+  precision: 32-true
+  max_epochs: -1
+  max_time: "00:00:10:00"
+  gradient_clip_val: 1.0
+  log_every_n_steps: 25
+  num_sanity_val_steps: 0
+  default_root_dir: runs/quickstart
+  logger:
+    class_path: lightning.pytorch.loggers.CSVLogger
+    init_args:
+      save_dir: runs
+      name: quickstart
+  callbacks:
+    - class_path: rig_lightning.callbacks.PrintValidationMetrics
+    - class_path: lightning.pytorch.callbacks.ModelCheckpoint
+      init_args:
+        monitor: val/iou
+        mode: max
+        save_last: true
+        filename: "best-{step}"
+    - class_path: lightning.pytorch.callbacks.EMAWeightAveraging
+      init_args:
+        decay: 0.995

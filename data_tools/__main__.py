@@ -1,0 +1,75 @@
+"""`rig-data`: make and inspect training shards (synth, convert, stats)."""
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+from pathlib import Path
+
+
+def synth(out: Path, num: int, seed: int, shard_size: int = 256, workers: int = 2) -> int:
+    """Procedural rigged assets as WebDataset shards with a train/val/test split."""
+    from data_tools.synth import run_synth
+
+    index = run_synth(out, num=num, seed=seed, shard_size=shard_size, workers=workers)
+    counts = {split: info["num_samples"] for split, info in index["splits"].items()}
+    print(f"wrote {sum(counts.values())} assets to {out} ({counts})")
+    return 0
+
+
+def convert(inputs: list[Path], out: Path, shard_size: int = 256) -> int:
+    """Real rigged files (glTF/GLB, RigNet obj + rig_info) to shards, with a report."""
+    from data_tools.convert import run_convert
+
+    report = run_convert(inputs, out, shard_size=shard_size)
+    kept = sum(1 for entry in report["assets"] if entry["status"] == "kept")
+    print(f"kept {kept} of {len(report['assets'])} assets; report: {out / 'report.json'}")
+    return 0 if kept or not report["assets"] else 1
+
+
+def stats(shards: str, out: Path) -> int:
+    """stats.json, a category bar chart and a joint-count histogram for a set of shards."""
+    from data_tools.stats import run_stats
+
+    result = run_stats(shards, out)
+    print(json.dumps({k: result[k] for k in ("num_samples", "categories", "joints")}, indent=2))
+    for problem in result["broken"]:
+        print(f"skipped: {problem}", file=sys.stderr)
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="rig-data", description=__doc__)
+    commands = parser.add_subparsers(dest="command", required=True)
+
+    command = commands.add_parser("synth", help=synth.__doc__)
+    command.add_argument("--out", type=Path, required=True)
+    command.add_argument("--num", type=int, required=True)
+    command.add_argument("--seed", type=int, default=0)
+    command.add_argument("--shard-size", dest="shard_size", type=int, default=256)
+    command.add_argument("--workers", type=int, default=2)
+    command.set_defaults(run=synth)
+
+    command = commands.add_parser("convert", help=convert.__doc__)
+    command.add_argument("inputs", type=Path, nargs="+", metavar="INPUT")
+    command.add_argument("--out", type=Path, required=True)
+    command.add_argument("--shard-size", dest="shard_size", type=int, default=256)
+    command.set_defaults(run=convert)
+
+    command = commands.add_parser("stats", help=stats.__doc__)
+    command.add_argument("shards", metavar="SHARDS", help="a WebDataset URL: path, brace pattern or pipe:")
+    command.add_argument("--out", type=Path, required=True)
+    command.set_defaults(run=stats)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(message)s")
+    args = vars(build_parser().parse_args(argv))
+    args.pop("command")
+    return args.pop("run")(**args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,207 @@
+"""`RigLightningModule`: the thin Lightning wrapper that trains and validates `RigAnything`.
+
+The network stays a plain `nn.Module` (`self.network`); this module adds the optimizer and its
+schedule, loss logging, and validation by real generation scored with the rigging metrics.
+Weight averaging (EMA) is Lightning's `EMAWeightAveraging` callback, set in the trainer config:
+it swaps the averaged weights in for validation and stores them as the checkpoint's state_dict.
+"""
+from __future__ import annotations
+
+import io
+import math
+from pathlib import Path
+
+import lightning as L
+import numpy as np
+import torch
+from PIL import Image
+from torch import nn
+from torchmetrics import MeanMetric
+
+from rig_lightning.metrics import ConnectivityMetrics, SkeletonMetrics, SkinningMetrics, functional
+from rig_lightning.model import RigAnything, RigAnythingConfig
+from rig_lightning.viz import figure_to_png, skeleton_figure
+
+NETWORK_INPUTS = ("points", "normals", "joints", "parents", "num_joints", "skin")
+STAGES = ("val", "test")
+
+
+def unpad(batch: dict, index: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """GT joints [K, 3], parents [K] and feature sizes [K] of shape `index` of a padded batch."""
+    k = int(batch["num_joints"][index])
+    return batch["joints"][index, :k], batch["parents"][index, :k], batch["feature_size"][index, :k]
+
+
+def warmup_cosine(step: int, warmup_steps: int, total_steps: float, min_lr_ratio: float) -> float:
+    """Learning-rate factor: linear warmup to 1, then cosine decay to `min_lr_ratio`."""
+    if step < warmup_steps:
+        return (step + 1) / warmup_steps
+    if not math.isfinite(total_steps) or total_steps <= warmup_steps:
+        return 1.0
+    progress = min(1.0, (step - warmup_steps) / (total_steps - warmup_steps))
+    return min_lr_ratio + (1 - min_lr_ratio) * 0.5 * (1 + math.cos(math.pi * progress))
+
+
+class RigLightningModule(L.LightningModule):
+    """Trains `RigAnything` with the combined loss and validates it by generation.
+
+    Args:
+        network: the network's config (see `RigAnythingConfig` and configs/model/).
+        lr, weight_decay, betas: AdamW; weight decay applies to matrices only.
+        warmup_steps, min_lr_ratio: linear warmup, then cosine decay over the run's steps.
+        generation_shapes: shapes per rank and validation epoch that are rigged by real
+            generation and scored with the metrics (all shapes get the losses).
+        temperature, num_samples: generation settings for those shapes.
+        picture_shapes: shapes drawn in the per-epoch picture (0: no picture).
+    """
+
+    def __init__(
+        self,
+        network: RigAnythingConfig,
+        lr: float = 3e-4,
+        weight_decay: float = 0.05,
+        betas: tuple[float, float] = (0.9, 0.95),
+        warmup_steps: int = 100,
+        min_lr_ratio: float = 0.1,
+        generation_shapes: int = 16,
+        temperature: float = 1.0,
+        num_samples: int = 1,
+        picture_shapes: int = 3,
+    ) -> None:
+        super().__init__()
+        self.save_hyperparameters()
+        self.network = RigAnything(network)
+        self.metrics = nn.ModuleDict()
+        for stage in STAGES:
+            self.metrics[f"{stage}_skeleton"] = SkeletonMetrics()
+            self.metrics[f"{stage}_connectivity"] = ConnectivityMetrics()
+            self.metrics[f"{stage}_skinning"] = SkinningMetrics()
+            # CD-J2J of as many random surface points as GT joints: the "learned nothing" level
+            self.metrics[f"{stage}_random_cd_j2j"] = MeanMetric()
+        self._generated_shapes = 0
+        self._picture: tuple | None = None
+
+    # -- training ---------------------------------------------------------------------------
+
+    def training_step(self, batch: dict, batch_idx: int) -> torch.Tensor:
+        losses = self.network(*(batch[key] for key in NETWORK_INPUTS))
+        size = len(batch["points"])
+        self.log_dict({f"train/{k}": v for k, v in losses.items() if k != "loss"}, batch_size=size)
+        self.log("train/loss", losses["loss"], prog_bar=True, batch_size=size)
+        return losses["loss"]
+
+    def configure_optimizers(self):
+        matrices = [p for p in self.network.parameters() if p.requires_grad and p.ndim >= 2]
+        others = [p for p in self.network.parameters() if p.requires_grad and p.ndim < 2]
+        optimizer = torch.optim.AdamW(
+            [{"params": matrices, "weight_decay": self.hparams.weight_decay},
+             {"params": others, "weight_decay": 0.0}],
+            lr=self.hparams.lr,
+            betas=self.hparams.betas,
+        )
+        total = self.trainer.estimated_stepping_batches
+        schedule = torch.optim.lr_scheduler.LambdaLR(
+            optimizer,
+            lambda step: warmup_cosine(step, self.hparams.warmup_steps, total, self.hparams.min_lr_ratio),
+        )
+        return {"optimizer": optimizer, "lr_scheduler": {"scheduler": schedule, "interval": "step"}}
+
+    # -- validation and test ----------------------------------------------------------------
+
+    def on_validation_epoch_start(self) -> None:
+        self._generated_shapes = 0
+        self._picture = None
+
+    on_test_epoch_start = on_validation_epoch_start
+
+    def validation_step(self, batch: dict, batch_idx: int) -> None:
+        self._evaluate(batch, "val")
+
+    def test_step(self, batch: dict, batch_idx: int) -> None:
+        self._evaluate(batch, "test")
+
+    def _evaluate(self, batch: dict, stage: str) -> None:
+        losses = self.network(*(batch[key] for key in NETWORK_INPUTS))
+        size = len(batch["points"])
+        self.log_dict({f"{stage}/{k}": v for k, v in losses.items()}, batch_size=size, sync_dist=True)
+        count = min(size, self.hparams.generation_shapes - self._generated_shapes)
+        if count > 0:
+            self._score_generation({k: v[:count] for k, v in batch.items()}, stage)
+            self._generated_shapes += count
+
+    @torch.no_grad()
+    def _score_generation(self, batch: dict, stage: str) -> None:
+        points, normals = batch["points"], batch["normals"]
+        generator = torch.Generator(device=points.device).manual_seed(0)
+        predicted = self.network.generate(
+            points, normals, max_joints=self.network.config.max_joints, temperature=self.hparams.temperature,
+            num_samples=self.hparams.num_samples, generator=generator,
+        )
+        gt = [unpad(batch, i) for i in range(len(points))]
+        gt_joints, gt_parents, tolerance = zip(*gt)
+        self.metrics[f"{stage}_skeleton"].update(
+            [s.joints for s in predicted], [s.parents for s in predicted], gt_joints, gt_parents, tolerance
+        )
+        parents = self.network.predict_parents(points, normals, list(gt_joints))
+        self.metrics[f"{stage}_connectivity"].update(parents, gt_joints, gt_parents)
+        gt_skeletons = [type(predicted[0])(joints=j, parents=p) for j, p in zip(gt_joints, gt_parents)]
+        weights = self.network.skinning(points, normals, gt_skeletons)
+        gt_weights = [batch["skin"][i, :, : len(j)] for i, j in enumerate(gt_joints)]
+        self.metrics[f"{stage}_skinning"].update(weights, gt_weights)
+        rng = np.random.default_rng(0)
+        for cloud, joints in zip(points.cpu().numpy(), gt_joints):
+            chosen = cloud[rng.choice(len(cloud), size=len(joints), replace=False)]
+            self.metrics[f"{stage}_random_cd_j2j"].update(functional.cd_j2j(chosen, joints.cpu().numpy()))
+        if self._picture is None:
+            shown = slice(0, self.hparams.picture_shapes)
+            self._picture = (points[shown].cpu().numpy(), predicted[shown], gt[shown])
+
+    def on_validation_epoch_end(self) -> None:
+        self._log_metrics("val")
+        self._log_picture("val")
+
+    def on_test_epoch_end(self) -> None:
+        self._log_metrics("test")
+
+    def _log_metrics(self, stage: str) -> None:
+        values = {}
+        for name in ("skeleton", "connectivity", "skinning"):
+            metric = self.metrics[f"{stage}_{name}"]
+            # every class reports num_shapes; the skeleton's (with num_invalid) is the one kept
+            values.update({k: v for k, v in metric.compute().items() if name == "skeleton" or k != "num_shapes"})
+            metric.reset()
+        random = self.metrics[f"{stage}_random_cd_j2j"]
+        values["random_cd_j2j"] = float(random.compute())
+        random.reset()
+        self.log_dict({f"{stage}/{k}": float(v) for k, v in values.items()}, sync_dist=False)
+
+    def _log_picture(self, stage: str) -> None:
+        if self._picture is None or not self.hparams.picture_shapes or not self.trainer.is_global_zero:
+            return
+        points, predicted, gt = self._picture
+        fig = skeleton_figure(
+            list(points),
+            [{"predicted": (p.joints.cpu().numpy(), p.parents.cpu().numpy()),
+              "ground truth": (j.cpu().numpy(), q.cpu().numpy())} for p, (j, q, _) in zip(predicted, gt)],
+        )
+        png = figure_to_png(fig)
+        wandb_loggers = [logger for logger in self.loggers if hasattr(logger, "log_image")]
+        for logger in wandb_loggers:
+            logger.log_image(f"{stage}/skeletons", [Image.open(io.BytesIO(png))], step=self.global_step)
+        if not wandb_loggers:
+            folder = Path(self.trainer.log_dir or ".") / "images"
+            folder.mkdir(parents=True, exist_ok=True)
+            (folder / f"{stage}_epoch{self.current_epoch:03d}_step{self.global_step}.png").write_bytes(png)
+
+    # -- prediction -------------------------------------------------------------------------
+
+    def predict_step(self, batch: dict, batch_idx: int) -> list[dict]:
+        skeletons = self.network.generate(
+            batch["points"], batch["normals"], max_joints=self.network.config.max_joints,
+            temperature=self.hparams.temperature, num_samples=self.hparams.num_samples,
+        )
+        weights = self.network.skinning(batch["points"], batch["normals"], skeletons)
+        return [
+            {"key": key, "joints": s.joints.cpu(), "parents": s.parents.cpu(), "weights": w.cpu()}
+            for key, s, w in zip(batch["__key__"], skeletons, weights)
+        ]
