@@ -1,0 +1,103 @@
+"""Typed configuration of the RigAnything network, with named presets.
+
+Every size of the network lives in `RigAnythingConfig`. The dataclass holds only JSON-friendly
+fields, so `dataclasses.asdict(config)` can be written to `config.json` at export and
+`RigAnythingConfig(**d)` rebuilds the same network.
+
+Presets:
+- ``"paper"``: the sizes of the paper's Implementation Details (12 layers, width 1024, 16 heads,
+  MLP 4096, 1024 points, 64 joints, tokenizers 6/3 -> 512 -> 1024, fusing 3072 -> 2048 -> 1024,
+  connectivity and skinning 2048 -> 1024 -> 1). The paper does not give the size of the
+  diffusion head; we use width 512 and 3 AdaLN blocks (MAR's head shape, narrower because our
+  target is a 3-vector, and cheap enough to run 50 sampling steps per joint on a CPU).
+- ``"small"``: a few million parameters that train usefully on 2 CPU cores.
+- ``"tiny"``: for unit tests, runs in milliseconds.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from typing import Literal
+
+JointHead = Literal["diffusion", "l2"]
+
+
+@dataclass
+class RigAnythingConfig:
+    """Sizes and switches of `RigAnything` (all plain ints, floats, bools and strings)."""
+
+    # inputs
+    num_points: int = 1024  # L, surface samples per shape to feed (the network accepts any L;
+    #                         data loading and the rig command sample this many)
+    max_joints: int = 64  # J, longest skeleton; positional embeddings have J + 1 entries
+    use_normals: bool = True  # ablation: False tokenizes points alone (normals are ignored)
+
+    # transformer (pre-LN, hybrid mask)
+    width: int = 1024  # d, token width
+    depth: int = 12  # number of blocks
+    heads: int = 16
+    mlp_hidden: int = 4096  # hidden width of the block MLP (GELU)
+
+    # tokenizers, fusing, connectivity and skinning MLPs
+    tokenizer_hidden: int = 512  # point / joint tokenizer: in -> tokenizer_hidden -> width
+    fuse_hidden: int = 2048  # F: 3 * width -> fuse_hidden -> width
+    pair_hidden: int = 1024  # C and G: 2 * width -> pair_hidden -> 1
+
+    # next-joint head
+    joint_head: JointHead = "diffusion"  # "l2" is the deterministic regression ablation
+    head_width: int = 512
+    head_depth: int = 3  # AdaLN residual blocks (diffusion) or hidden layers (l2)
+    joint_scale: float = 4.0  # metric coordinates (in [-0.5, 0.5]) times this are the head's target
+    diffusion_steps: int = 1000  # training steps of the cosine schedule
+    sampling_steps: int = 50  # respaced steps used for sampling
+    diffusion_batch_mul: int = 4  # noise copies of every target joint per training step
+
+    def __post_init__(self) -> None:
+        if self.width % self.heads:
+            raise ValueError(f"width {self.width} is not divisible by heads {self.heads}")
+        if self.joint_head not in ("diffusion", "l2"):
+            raise ValueError(f"joint_head must be 'diffusion' or 'l2', got {self.joint_head!r}")
+        if not 1 <= self.sampling_steps <= self.diffusion_steps:
+            raise ValueError("need 1 <= sampling_steps <= diffusion_steps")
+        if self.max_joints < 1 or self.diffusion_batch_mul < 1:
+            raise ValueError("max_joints and diffusion_batch_mul must be positive")
+
+    @classmethod
+    def from_preset(cls, name: str, **overrides) -> RigAnythingConfig:
+        """The named preset (``"paper"``, ``"small"``, ``"tiny"``) with fields replaced by `overrides`."""
+        if name not in PRESETS:
+            raise KeyError(f"unknown preset {name!r}; choose from {sorted(PRESETS)}")
+        return replace(PRESETS[name], **overrides)
+
+
+PRESETS: dict[str, RigAnythingConfig] = {
+    "paper": RigAnythingConfig(),
+    "small": RigAnythingConfig(
+        num_points=256,
+        max_joints=64,
+        width=256,
+        depth=4,
+        heads=4,
+        mlp_hidden=1024,
+        tokenizer_hidden=128,
+        fuse_hidden=512,
+        pair_hidden=256,
+        head_width=256,
+        head_depth=3,
+        diffusion_batch_mul=8,
+    ),
+    "tiny": RigAnythingConfig(
+        num_points=64,
+        max_joints=16,
+        width=64,
+        depth=2,
+        heads=2,
+        mlp_hidden=128,
+        tokenizer_hidden=32,
+        fuse_hidden=64,
+        pair_hidden=64,
+        head_width=64,
+        head_depth=2,
+        diffusion_batch_mul=4,
+    ),
+}

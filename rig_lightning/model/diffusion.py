@@ -1,0 +1,182 @@
+"""The next-joint diffusion head (MAR style): a small AdaLN MLP that denoises one 3-D joint.
+
+Schedule: the cosine schedule of improved DDPM over `diffusion_steps` (1000) training steps.
+The network predicts the noise (epsilon). Sampling runs ancestral DDPM steps on `sampling_steps`
+(50) evenly respaced timesteps, with the posterior variance of the respaced chain; as in MAR the
+temperature multiplies the standard deviation of the noise added at every step.
+
+The head works in its own units: metric joint coordinates (in [-0.5, 0.5]) times `joint_scale`,
+so that the target has roughly unit scale; `loss` takes and `sample` returns metric coordinates.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+
+def cosine_alphas_cumprod(num_steps: int, s: float = 0.008, max_beta: float = 0.999) -> Tensor:
+    """alpha_bar_t for t = 0..num_steps-1 (float64) of the improved-DDPM cosine schedule.
+
+    f(u) = cos^2((u + s) / (1 + s) * pi / 2); beta_t = min(1 - f((t+1)/T) / f(t/T), max_beta);
+    alpha_bar_t = prod_{i <= t} (1 - beta_i).
+    """
+    u = torch.arange(num_steps + 1, dtype=torch.float64) / num_steps
+    f = torch.cos((u + s) / (1 + s) * math.pi / 2) ** 2
+    betas = (1 - f[1:] / f[:-1]).clamp(max=max_beta)
+    return torch.cumprod(1 - betas, dim=0)
+
+
+def respaced_timesteps(num_steps: int, num_sampling: int) -> Tensor:
+    """`num_sampling` evenly spaced timesteps from 0 to num_steps-1 (both ends included)."""
+    return torch.linspace(0, num_steps - 1, num_sampling, dtype=torch.float64).round().long()
+
+
+class Schedule(nn.Module):
+    """Buffers of the training chain and of the respaced sampling chain (not saved in checkpoints:
+    they follow from the config)."""
+
+    def __init__(self, num_steps: int, num_sampling: int):
+        super().__init__()
+        abar = cosine_alphas_cumprod(num_steps)
+        steps = respaced_timesteps(num_steps, num_sampling)
+        abar_s = abar[steps]  # alpha_bar of the respaced chain
+        abar_prev = torch.cat([abar_s.new_ones(1), abar_s[:-1]])
+        beta_s = 1 - abar_s / abar_prev
+        buffers = {
+            "sqrt_abar": abar.sqrt(),
+            "sqrt_1m_abar": (1 - abar).sqrt(),
+            "steps": steps,
+            # x0 from (x_t, eps) on the respaced chain
+            "recip_sqrt_abar": abar_s.rsqrt(),
+            "sqrt_recip_abar_m1": (1 / abar_s - 1).sqrt(),
+            # posterior q(x_{i-1} | x_i, x0) of the respaced chain: mean = c0 * x0 + ct * x_t
+            "post_c0": beta_s * abar_prev.sqrt() / (1 - abar_s),
+            "post_ct": (1 - abar_prev) * (1 - beta_s).sqrt() / (1 - abar_s),
+            "post_std": (beta_s * (1 - abar_prev) / (1 - abar_s)).sqrt(),  # 0 at the last step
+        }
+        for name, value in buffers.items():
+            self.register_buffer(name, value if name == "steps" else value.float(), persistent=False)
+        self.num_steps = num_steps
+
+    def add_noise(self, x0: Tensor, t: Tensor, noise: Tensor) -> Tensor:
+        """x_t = sqrt(alpha_bar_t) x0 + sqrt(1 - alpha_bar_t) noise, for (N, C) x0 and (N,) t."""
+        return self.sqrt_abar[t, None] * x0 + self.sqrt_1m_abar[t, None] * noise
+
+    def sample(self, eps_fn, x: Tensor, temperature: float, clip: float,
+               generator: torch.Generator | None) -> Tensor:
+        """Ancestral sampling on the respaced chain from start noise x (N, C).
+
+        eps_fn(x, i) predicts the noise of x at respaced step i (timestep `steps[i]`). Predicted
+        x0 is clipped to [-clip, clip]. One (N, C) noise draw per step except the last, whose
+        posterior variance is zero.
+        """
+        # python floats: scalar tensors would cost an indexing op and a copy each per step
+        coefs = zip(*(b.tolist() for b in (self.recip_sqrt_abar, self.sqrt_recip_abar_m1,
+                                           self.post_c0, self.post_ct, self.post_std)))
+        for i, (a, b, c0, ct, std) in reversed(list(enumerate(coefs))):
+            x0 = (a * x - b * eps_fn(x, i)).clamp(-clip, clip)
+            x = c0 * x0 + ct * x
+            if i > 0:
+                noise = torch.randn(x.shape, generator=generator, device=x.device, dtype=x.dtype)
+                x = x + (temperature * std) * noise
+        return x
+
+
+def timestep_embedding(t: Tensor, dim: int, max_period: float = 10000.0) -> Tensor:
+    """(N,) timesteps -> (N, dim) sinusoidal features (cos half, sin half)."""
+    half = dim // 2
+    freqs = torch.exp(-math.log(max_period) * torch.arange(half, device=t.device) / half)
+    angles = t.float()[:, None] * freqs[None]
+    return torch.cat([angles.cos(), angles.sin()], dim=-1)
+
+
+class DiffusionJointHead(nn.Module):
+    """epsilon_theta(j_t | t, Z): AdaLN residual MLP conditioned on time embedding + context.
+
+    c = TimeMLP(sinusoid(t)) + Linear(Z); each residual block is
+    h + gate * MLP(LN(h) * (1 + scale) + shift) with (shift, scale, gate) from Linear(SiLU(c)),
+    and the output layer is Linear(LN(h) * (1 + scale) + shift) (MLP: Linear, SiLU, Linear). All modulations come from one
+    linear layer (`modulation`) since they share their input. `modulation` and `out` start at
+    zero (AdaLN-Zero), so the head predicts eps = 0 at init; `RigAnything._init_weights` keeps it.
+    """
+
+    def __init__(self, context_width: int, width: int, depth: int, joint_scale: float,
+                 num_steps: int, num_sampling: int, batch_mul: int):
+        super().__init__()
+        self.width, self.depth = width, depth
+        self.joint_scale, self.batch_mul = joint_scale, batch_mul
+        self.schedule = Schedule(num_steps, num_sampling)
+        self.time_mlp = nn.Sequential(nn.Linear(width, width), nn.SiLU(), nn.Linear(width, width))
+        self.cond_proj = nn.Linear(context_width, width)
+        self.inp = nn.Linear(3, width)
+        self.blocks = nn.ModuleList(
+            nn.Sequential(nn.Linear(width, width), nn.SiLU(), nn.Linear(width, width))
+            for _ in range(depth)
+        )
+        self.modulation = nn.Linear(width, (3 * depth + 2) * width)
+        self.out = nn.Linear(width, 3)
+        # AdaLN scales act as (1 + scale): the ones are added to the modulation vector at once
+        one = torch.zeros(3 * depth + 2, width)
+        one[[3 * i + 1 for i in range(depth)] + [3 * depth + 1]] = 1
+        self.register_buffer("scale_one", one.flatten(), persistent=False)
+
+    def zero_init_layers(self) -> list[nn.Linear]:
+        """The layers AdaLN-Zero starts at zero."""
+        return [self.modulation, self.out]
+
+    def embed_time(self, t: Tensor) -> Tensor:
+        return self.time_mlp(timestep_embedding(t, self.width))  # (N, w)
+
+    def modulations(self, c: Tensor) -> Tensor:
+        """AdaLN parameters (..., (3 * depth + 2) * w) of all layers for conditions c (..., w):
+        (shift, 1 + scale, gate) per block, then (shift, 1 + scale) of the output layer."""
+        return self.modulation(F.silu(c)) + self.scale_one
+
+    def denoise(self, x: Tensor, mods: Tensor) -> Tensor:
+        """Predicted noise (N, 3) for noisy joints x (N, 3) under modulations `mods`."""
+        mods = mods.chunk(3 * self.depth + 2, dim=-1)
+        h = self.inp(x)  # (N, w)
+        for i, block in enumerate(self.blocks):
+            shift, scale, gate = mods[3 * i : 3 * i + 3]
+            h = torch.addcmul(h, gate, block(_modulate(h, shift, scale)))  # h + gate * block
+        return self.out(_modulate(h, mods[-2], mods[-1]))
+
+    def loss(self, context: Tensor, joints: Tensor) -> Tensor:
+        """Mean eps-MSE for (N, d) contexts and (N, 3) metric targets, with `batch_mul` noise
+        draws (timestep and noise) per target."""
+        cond = self.cond_proj(context).repeat(self.batch_mul, 1)  # (N * m, w)
+        x0 = (joints * self.joint_scale).repeat(self.batch_mul, 1)  # (N * m, 3)
+        t = torch.randint(0, self.schedule.num_steps, (x0.shape[0],), device=x0.device)
+        noise = torch.randn_like(x0)
+        x_t = self.schedule.add_noise(x0, t, noise)
+        eps = self.denoise(x_t, self.modulations(self.embed_time(t) + cond))
+        return F.mse_loss(eps.float(), noise.float())
+
+    @torch.no_grad()
+    def sample(self, context: Tensor, temperature: float = 1.0,
+               generator: torch.Generator | None = None) -> Tensor:
+        """Draw one joint (N, 3), metric coordinates, per (N, d) context.
+
+        Random numbers, in order: the start noise (N, 3), then one (N, 3) draw per step except
+        the last. Predicted x0 is clipped to +-1 metric unit (twice the model frame's box).
+        """
+        s = self.schedule
+        cond = self.cond_proj(context)  # (N, w)
+        time = self.embed_time(s.steps)  # (S, w): the respaced timesteps, embedded once
+        # the modulations do not depend on x: compute those of all S steps in one matmul
+        # instead of S matrix-vector products (the largest weight of the head)
+        mods = self.modulations(cond[:, None] + time[None])  # (N, S, (3 * depth + 2) * w)
+        x = torch.randn(context.shape[0], 3, generator=generator, device=context.device,
+                        dtype=context.dtype)
+        x = s.sample(lambda x, i: self.denoise(x, mods[:, i]), x, temperature,
+                     clip=self.joint_scale, generator=generator)
+        return x / self.joint_scale
+
+
+def _modulate(h: Tensor, shift: Tensor, scale: Tensor) -> Tensor:
+    """LayerNorm without affine parameters, then the AdaLN affine transform (scale holds 1 + s)."""
+    return torch.addcmul(shift, F.layer_norm(h, h.shape[-1:], eps=1e-6), scale)

@@ -1,0 +1,148 @@
+"""Autoregressive skeleton generation: one joint per step, shape prefix computed once.
+
+Each step k, for every sequence of the batch at once:
+1. the joint head samples j_k from the context Z_k;
+2. k = 0: j_k is the root. k > 0: the fusing module gives Z'_k and the connectivity module scores
+   the k earlier joints and "self"; the argmax is the parent, and "self" means stop (j_k is
+   dropped). Before `min_joints` joints exist, "self" is not allowed;
+3. the new joint is tokenized (root: with itself as parent) and run through the transformer,
+   which gives its key and the next context Z_{k+1}.
+
+Parents and the stop are chosen greedily; all randomness comes from the joint diffusion, whose
+draws have the same shapes and order with and without the KV cache, so both paths give the same
+skeletons for the same generator. Sequences that stop keep being computed (in lockstep, with
+their results ignored) until all have stopped or `max_joints` is reached.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import Tensor
+
+from .transformer import hybrid_mask
+
+
+@dataclass
+class Skeleton:
+    """A generated skeleton in the model input frame.
+
+    joints: (K, 3) float; parents: (K,) long, -1 for the root, parents[k] < k otherwise;
+    score: mean log-probability of the connectivity choices made (parents and the stop).
+    """
+
+    joints: Tensor
+    parents: Tensor
+    score: float = 0.0
+
+
+class _CachedContext:
+    """Contexts from a KV cache: the shape prefix once, then one decode per new token."""
+
+    def __init__(self, model, shape_tokens: Tensor, repeats: int, max_len: int):
+        tf = model.transformer
+        self.transformer = tf
+        self.caches = tf.new_caches(len(shape_tokens), max_len, shape_tokens)
+        tf.prefill(shape_tokens, self.caches)  # one prefill per shape, shared by its samples
+        for cache in self.caches:
+            cache.repeat_interleave(repeats)
+        self.bos = model.bos.expand(len(shape_tokens) * repeats, 1, -1)
+
+    def start(self) -> Tensor:
+        return self.step(self.bos)
+
+    def step(self, token: Tensor) -> Tensor:
+        """Append a (N, 1, d) token; return its (N, d) output."""
+        return self.transformer.decode(token, self.caches)[:, -1]
+
+
+class _RecomputedContext:
+    """Contexts without a cache: the whole sequence is run again for every new token."""
+
+    def __init__(self, model, shape_tokens: Tensor, repeats: int, max_len: int):
+        self.transformer = model.transformer
+        self.tokens = [shape_tokens.repeat_interleave(repeats, dim=0)]
+        self.num_shape = shape_tokens.shape[1]
+        self.bos = model.bos.expand(len(self.tokens[0]), 1, -1)
+
+    def start(self) -> Tensor:
+        return self.step(self.bos)
+
+    def step(self, token: Tensor) -> Tensor:
+        self.tokens.append(token)
+        x = torch.cat(self.tokens, dim=1)
+        mask = hybrid_mask(self.num_shape, x.shape[1] - self.num_shape, x.device)
+        return self.transformer(x, mask)[:, -1]
+
+
+@torch.no_grad()
+def generate(model, points: Tensor, normals: Tensor | None, *, max_joints: int = 64,
+             min_joints: int = 0, temperature: float = 1.0, num_samples: int = 1,
+             generator: torch.Generator | None = None, use_kv_cache: bool = True,
+             return_all: bool = False) -> list[Skeleton] | list[list[Skeleton]]:
+    """Sample skeletons for (B, L, 3) points and normals (model input frame).
+
+    Returns B skeletons; each has between max(min_joints, 1) and max_joints joints, root first,
+    parent index < child index. max_joints is capped at the model's `config.max_joints`. With num_samples > 1, each shape gets num_samples candidates and
+    the one with the highest `score` (mean log-probability of its connectivity choices) is
+    returned; `return_all=True` returns all candidates instead, as B lists of num_samples.
+    `temperature` scales the noise of the diffusion steps (MAR's temperature).
+    """
+    limit = model.config.max_joints
+    if max_joints < 1 or not 0 <= min_joints <= max_joints or min_joints > limit:
+        raise ValueError(f"need 1 <= max_joints, 0 <= min_joints <= max_joints and min_joints <= "
+                         f"{limit} (the model's limit); got {min_joints}, {max_joints}")
+    max_joints = min(max_joints, limit)
+    shape_tokens = model.shape_tokenizer(points, normals)  # (B, L, d)
+    context_cls = _CachedContext if use_kv_cache else _RecomputedContext
+    ctx = context_cls(model, shape_tokens, num_samples, shape_tokens.shape[1] + max_joints)
+    n = len(shape_tokens) * num_samples
+    device = points.device
+    rows = torch.arange(n, device=device)
+
+    joints = points.new_zeros(n, max_joints, 3)
+    parents = torch.full((n, max_joints), -1, dtype=torch.long, device=device)
+    keys = shape_tokens.new_zeros(n, max_joints, shape_tokens.shape[-1])  # outputs at T_k
+    length = torch.zeros(n, dtype=torch.long, device=device)  # accepted joints per sequence
+    alive = torch.ones(n, dtype=torch.bool, device=device)
+    log_prob = points.new_zeros(n)  # sum of log q over the choices made
+    choices = torch.zeros(n, device=device)
+
+    z = ctx.start()  # (n, d) = Z_0
+    for k in range(max_joints):
+        j = model.joint_head.sample(z, temperature, generator)  # (n, 3)
+        index = torch.full((1,), k, dtype=torch.long, device=device)
+        if k == 0:
+            parent = torch.full((n,), -1, dtype=torch.long, device=device)
+        else:
+            fused = model.fused(z[:, None], j[:, None], index)  # (n, 1, d)
+            logits = model.connect_logits(fused, keys[:, :k])[:, 0].float()  # (n, k + 1)
+            if k < min_joints:
+                logits[:, k] = float("-inf")  # stopping not allowed yet
+            log_q = logits.log_softmax(-1)
+            parent = log_q.argmax(-1)  # == k: "self", i.e. stop
+            log_prob += torch.where(alive, log_q[rows, parent], 0.0)
+            choices += alive.float()
+            alive &= parent != k
+        joints[:, k] = j
+        parents[:, k] = parent
+        length += alive.long()
+        if k + 1 == max_joints or not alive.any():
+            break
+        parent_index = torch.where((parent < 0) | (parent == k), k, parent)  # root: itself
+        parent_joint = torch.where((parent_index == k)[:, None], j, joints[rows, parent_index])
+        token = model.skeleton_tokenizer(j[:, None], index[None].expand(n, 1),
+                                         parent_joint[:, None], parent_index[:, None])
+        z = ctx.step(token)  # (n, d): output at T_k, the key of joint k and Z_{k+1}
+        keys[:, k] = z
+
+    scores = log_prob / choices.clamp(min=1)
+    skeletons = [
+        Skeleton(joints[i, : length[i]].clone(), parents[i, : length[i]].clone(), float(scores[i]))
+        for i in range(n)
+    ]
+    groups = [skeletons[b * num_samples : (b + 1) * num_samples] for b in range(n // num_samples)]
+    if return_all:
+        return groups
+    return [max(group, key=lambda s: s.score) for group in groups]

@@ -1,0 +1,45 @@
+"""Heads on top of the transformer: pairwise scorers (connectivity C, skinning G) and the
+deterministic next-joint regressor (the "l2" ablation of the diffusion head)."""
+
+from __future__ import annotations
+
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+from .layers import mlp
+
+
+class PairScorer(nn.Module):
+    """score(a_i, b_j) = Linear(GELU(W [a_i; b_j] + bias)) for every pair (i, j).
+
+    The first layer of the 2-layer MLP on the concatenation is split into W_a a_i + W_b b_j, so
+    each side is projected once and only the (N, M, hidden) sum goes through GELU and the output.
+    """
+
+    def __init__(self, width: int, hidden: int):
+        super().__init__()
+        self.proj_a = nn.Linear(width, hidden)
+        self.proj_b = nn.Linear(width, hidden, bias=False)
+        self.out = nn.Linear(hidden, 1)
+
+    def forward(self, a: Tensor, b: Tensor) -> Tensor:
+        """(B, N, d) and (B, M, d) -> (B, N, M) scores."""
+        h = self.proj_a(a)[:, :, None] + self.proj_b(b)[:, None, :]  # (B, N, M, hidden)
+        return self.out(F.gelu(h)).squeeze(-1)
+
+
+class L2JointHead(nn.Module):
+    """Regresses the next joint from its context with an MLP, trained with MSE (in units of
+    metric coordinates times `joint_scale`, like the diffusion head). Same interface as
+    `DiffusionJointHead`; `sample` ignores temperature and generator."""
+
+    def __init__(self, context_width: int, width: int, depth: int, joint_scale: float):
+        super().__init__()
+        self.joint_scale = joint_scale
+        self.mlp = mlp(context_width, *([width] * depth), 3)
+
+    def loss(self, context: Tensor, joints: Tensor) -> Tensor:
+        return F.mse_loss(self.mlp(context).float(), (joints * self.joint_scale).float())
+
+    def sample(self, context: Tensor, temperature: float = 1.0, generator=None) -> Tensor:
+        return self.mlp(context) / self.joint_scale

@@ -1,0 +1,103 @@
+"""Skeleton generation: cache equivalence, joint-count rules, tree validity."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from rig_lightning.model import RigAnything, Skeleton
+
+from .model_helpers import random_batch, randomize_head
+
+
+def assert_valid(skeleton: Skeleton, min_joints: int, max_joints: int) -> None:
+    k = len(skeleton.joints)
+    assert max(min_joints, 1) <= k <= max_joints
+    assert skeleton.joints.shape == (k, 3) and skeleton.parents.shape == (k,)
+    assert skeleton.parents.dtype == torch.long
+    assert skeleton.parents[0] == -1
+    assert torch.all(skeleton.parents[1:] >= 0)
+    assert torch.all(skeleton.parents[1:] < torch.arange(1, k))
+    assert torch.isfinite(skeleton.joints).all()
+
+
+def generate(model, batch, seed=0, **kwargs):
+    g = torch.Generator().manual_seed(seed)
+    return model.generate(batch["points"], batch["normals"], generator=g, **kwargs)
+
+
+@pytest.mark.parametrize("num_samples", [1, 2])
+def test_cached_generation_equals_recomputation(tiny, num_samples):
+    model = randomize_head(tiny)
+    batch = random_batch(48, 4, [1] * 4, seed=2)
+    cached = generate(model, batch, max_joints=12, num_samples=num_samples, return_all=True)
+    fresh = generate(model, batch, max_joints=12, num_samples=num_samples, return_all=True,
+                     use_kv_cache=False)
+    lengths = set()
+    for group_a, group_b in zip(cached, fresh):
+        for a, b in zip(group_a, group_b):
+            assert torch.equal(a.parents, b.parents)
+            torch.testing.assert_close(a.joints, b.joints, atol=1e-4, rtol=0)
+            lengths.add(len(a.joints))
+    assert len(lengths) > 1  # sequences of the batch stopped at different steps
+    # and the joints really depend on the context (the head is not a constant)
+    assert (cached[0][0].joints[0] - cached[1][0].joints[0]).abs().max() > 1e-3
+
+
+def test_forced_joint_count_gives_exactly_that_many(tiny):
+    model = randomize_head(tiny)
+    batch = random_batch(32, 4, [1] * 3, seed=3)
+    for k in [1, 2, 7, 16]:
+        for skeleton in generate(model, batch, max_joints=k, min_joints=k):
+            assert len(skeleton.joints) == k
+            assert_valid(skeleton, k, k)
+
+
+def test_min_and_max_joints_bound_every_skeleton(tiny):
+    model = randomize_head(tiny)
+    with torch.no_grad():
+        model.stop_key.mul_(0)  # keep stopping likely so that min_joints matters
+    batch = random_batch(32, 4, [1] * 6, seed=4)
+    free = generate(model, batch, max_joints=10)
+    bounded = generate(model, batch, max_joints=10, min_joints=4)
+    for skeleton in free:
+        assert_valid(skeleton, 1, 10)
+    for skeleton in bounded:
+        assert_valid(skeleton, 4, 10)
+
+
+def test_best_of_samples_is_the_highest_score(tiny):
+    model = randomize_head(tiny)
+    batch = random_batch(32, 4, [1] * 2, seed=5)
+    groups = generate(model, batch, max_joints=8, num_samples=3, return_all=True)
+    best = generate(model, batch, max_joints=8, num_samples=3)
+    assert len(groups) == 2 and all(len(g) == 3 for g in groups) and len(best) == 2
+    for group, chosen in zip(groups, best):
+        top = max(group, key=lambda s: s.score)
+        assert torch.equal(top.joints, chosen.joints) and chosen.score <= 0
+        for skeleton in group:
+            assert_valid(skeleton, 1, 8)
+
+
+def test_l2_head_and_no_normals_ablations_generate():
+    torch.manual_seed(0)
+    model = RigAnything.from_preset("tiny", joint_head="l2", use_normals=False).eval()
+    batch = random_batch(32, 4, [1] * 2, seed=6)
+    a = model.generate(batch["points"], None, max_joints=6, min_joints=6)
+    b = model.generate(batch["points"], None, max_joints=6, min_joints=6, use_kv_cache=False)
+    for x, y in zip(a, b):
+        assert_valid(x, 6, 6)
+        assert torch.equal(x.parents, y.parents)
+        torch.testing.assert_close(x.joints, y.joints, atol=1e-4, rtol=0)
+
+
+def test_joint_limits_are_checked(tiny):
+    batch = random_batch(16, 4, [1], seed=7)
+    limit = tiny.config.max_joints
+    for bad in [dict(max_joints=0), dict(max_joints=4, min_joints=5),
+                dict(max_joints=limit + 1, min_joints=limit + 1)]:
+        with pytest.raises(ValueError):
+            generate(tiny, batch, **bad)
+    # a max_joints above the model's limit is capped
+    (skeleton,) = generate(tiny, batch, max_joints=limit + 5, min_joints=limit)
+    assert len(skeleton.joints) == limit
