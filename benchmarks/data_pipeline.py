@@ -1,0 +1,132 @@
+"""Does one DataLoader worker keep up with training? Samples/s of the training stream in one
+process (= one worker) against samples/s that a training step of the `small` model consumes.
+
+    python benchmarks/data_pipeline.py [--data DIR] [--assets 48] [--batches 8] [--steps 3] [--rounds 3]
+
+Without --data it synthesises a small dataset with `data_tools.synth.run_synth` into a temporary
+folder. Prints per-stage costs, both rates and their ratio (target: >= 10); the figures for
+this machine are in docs/data_pipeline.md.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from webdataset.tariterators import tarfile_samples
+
+from rig_lightning.data import ExampleConfig, TrainStream, collate, make_example, resolve_urls
+from rig_lightning.io.shards import decode_sample
+from rig_lightning.model import RigAnything
+
+NETWORK_INPUTS = ("points", "normals", "joints", "parents", "num_joints", "skin")
+
+
+def dataset_dir(args, scratch: Path) -> Path:
+    if args.data:
+        return Path(args.data)
+    from data_tools.synth import run_synth
+
+    start = time.perf_counter()
+    run_synth(scratch, args.assets, seed=0, shard_size=8, workers=2)
+    print(f"synthesised {args.assets} assets in {time.perf_counter() - start:.1f} s")
+    return scratch
+
+
+def stage_costs(urls: list[str], config: ExampleConfig, repeats: int = 3) -> None:
+    """Milliseconds per sample of decode, example making (with and without posing), collation."""
+    raw = list(tarfile_samples({"url": url} for url in urls))
+    rng = np.random.default_rng(0)
+    start = time.perf_counter()
+    assets = [decode_sample(sample) for sample in raw for _ in range(repeats)]
+    decode_ms = (time.perf_counter() - start) / len(assets) * 1e3
+    costs = {"decode": decode_ms}
+    for name, probability in (("example, rest pose", 0.0), ("example, posed", 1.0)):
+        posed = ExampleConfig(config.num_points, config.max_joints, True, probability, config.max_angle)
+        start = time.perf_counter()
+        examples = [make_example(asset, posed, rng) for asset in assets]
+        costs[name] = (time.perf_counter() - start) / len(assets) * 1e3
+    start = time.perf_counter()
+    collate(examples, config.max_joints)
+    costs["collate"] = (time.perf_counter() - start) / len(examples) * 1e3
+    sizes = [(len(a.vertices), a.rig.num_joints) for a in assets]
+    print(f"{len(raw)} assets, vertices {min(s[0] for s in sizes)}-{max(s[0] for s in sizes)}, "
+          f"joints {min(s[1] for s in sizes)}-{max(s[1] for s in sizes)}")
+    print("per sample: " + ", ".join(f"{name} {ms:.2f} ms" for name, ms in costs.items()))
+
+
+def stream_rates(urls: list[str], config: ExampleConfig, batch_size: int, batches: int):
+    """Samples/s of the full training stream (shards, shuffle, decode, sample, pose, collate) in
+    this process, i.e. what one DataLoader worker delivers; one value per call of the generator
+    it returns. The first batch (filling the shuffle buffer) is not timed."""
+    stream = TrainStream([urls], config, batch_size, seed=0, batches_per_epoch=10**9, shuffle_buffer=64)
+    iterator = iter(stream)
+    next(iterator)
+    while True:
+        start = time.perf_counter()
+        count = sum(len(next(iterator)["__key__"]) for _ in range(batches))
+        yield count / (time.perf_counter() - start)
+
+
+def training_rates(batch: dict, steps: int):
+    """Samples/s through forward + backward + AdamW step of the `small` model, one value per call
+    of the generator it returns (after one untimed warm-up step)."""
+    torch.manual_seed(0)
+    model = RigAnything.from_preset("small")
+    optimizer = torch.optim.AdamW(model.parameters(), lr=1e-4)
+    inputs = [batch[key] for key in NETWORK_INPUTS]
+
+    def step():
+        optimizer.zero_grad(set_to_none=True)
+        model(*inputs)["loss"].backward()
+        optimizer.step()
+
+    step()
+    while True:
+        start = time.perf_counter()
+        for _ in range(steps):
+            step()
+        yield steps * len(batch["points"]) / (time.perf_counter() - start)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--data", help="a dataset directory (default: synthesise one)")
+    parser.add_argument("--assets", type=int, default=48, help="assets to synthesise")
+    parser.add_argument("--batch-size", type=int, default=16)
+    parser.add_argument("--batches", type=int, default=8, help="timed stream batches per round")
+    parser.add_argument("--steps", type=int, default=3, help="timed training steps per round")
+    parser.add_argument("--rounds", type=int, default=3, help="interleaved timing rounds")
+    args = parser.parse_args()
+    preset = RigAnything.from_preset("small").config
+    augmented = ExampleConfig(preset.num_points, preset.max_joints, True, 1.0, 45.0)
+    print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+          f"torch {torch.__version__}, {torch.get_num_threads()} threads")
+    with tempfile.TemporaryDirectory() as scratch:
+        urls = resolve_urls(str(dataset_dir(args, Path(scratch))), "train")
+        stage_costs(urls, augmented)
+        rest = ExampleConfig(preset.num_points, preset.max_joints, True, 0.0, 45.0)
+        batch = next(iter(TrainStream([urls], augmented, args.batch_size, seed=1, batches_per_epoch=1)))
+        meters = {
+            "posed": stream_rates(urls, augmented, args.batch_size, args.batches),
+            "rest": stream_rates(urls, rest, args.batch_size, args.batches),
+            "train": training_rates(batch, args.steps),
+        }
+        # Interleaved rounds, medians: other load on the machine then hits all three alike.
+        rates = {name: [] for name in meters}
+        for _ in range(args.rounds):
+            for name, meter in meters.items():
+                rates[name].append(next(meter))
+    posed, rest_rate, consumed = (float(np.median(rates[name])) for name in ("posed", "rest", "train"))
+    print(f"pipeline, one worker, L={preset.num_points}, J={preset.max_joints}: {posed:.0f} samples/s with "
+          f"pose augmentation on every sample ({rest_rate:.0f} samples/s without)")
+    print(f"training step of the small model, batch {args.batch_size}: {consumed:.1f} samples/s")
+    print(f"ratio (one worker / training): {posed / consumed:.1f}x (target >= 10x)")
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,236 @@
+"""`RigDataModule`: the shard streams of docs/data_pipeline.md as a LightningDataModule.
+
+Its `__init__` arguments are the `data:` section of the LightningCLI configs.
+"""
+from __future__ import annotations
+
+import logging
+import os
+from collections import Counter
+from collections.abc import Callable
+
+import lightning as L
+import torch
+from lightning.pytorch.callbacks import Callback
+from torch.utils.data import DataLoader
+
+from rig_lightning.data.examples import ExampleConfig
+from rig_lightning.data.sources import resolve_datasets
+from rig_lightning.data.streams import REASONS, EvalStream, TrainStream
+
+log = logging.getLogger(__name__)
+
+_SPLITS_OF_STAGE = {"fit": ("train", "val"), "validate": ("val",), "test": ("test",), "predict": ()}
+_REQUIRED_SPLIT = {"fit": "train", "validate": "val", "test": "test"}
+_RANK_ENV = ("RANK", "WORLD_SIZE")
+
+
+class EpochLoader(DataLoader):
+    """A DataLoader over a `TrainStream` that tells the stream its epoch before each pass.
+
+    The epoch comes from `epoch_fn` (the trainer's current epoch) or, without one, from the
+    number of passes so far. Workers are started afresh each pass (`persistent_workers` stays
+    False), so every worker sees the new epoch and seeds its stream from it.
+    """
+
+    def __init__(self, dataset: TrainStream, epoch_fn: Callable[[], int | None] | None = None, **kwargs):
+        super().__init__(dataset, batch_size=None, **kwargs)
+        self.epoch_fn = epoch_fn
+        self.passes = 0
+
+    def __iter__(self):
+        epoch = self.epoch_fn() if self.epoch_fn is not None else None
+        self.dataset.set_epoch(self.passes if epoch is None else epoch)
+        self.passes += 1
+        return super().__iter__()
+
+
+class RigDataModule(L.LightningDataModule):
+    """Streaming batches of rigged shapes from WebDataset shards (layout: docs/contracts.md).
+
+    Args:
+        train: training data: a dataset directory (with index.json), a WebDataset URL (path, brace
+            pattern, `::`-joined URLs, `pipe:` command) or a glob; a list is several datasets,
+            mixed by `train_weights`.
+        val: validation data, same forms (a list is read as one concatenated set); None: no
+            validation.
+        test: test data, same forms as `val`.
+        train_weights: probability of drawing from each train dataset (normalised); None: equal.
+        num_points: surface samples L per shape.
+        max_joints: joints J the batch has room for; assets with more are skipped and counted.
+        batch_size: shapes per batch, for every split.
+        num_workers: DataLoader worker processes per rank.
+        batches_per_epoch: training batches per rank per epoch (the same on every rank, so DDP
+            never waits on a rank that ran out).
+        shuffle_buffer: samples held by each worker's shuffle buffer per train dataset (<= 1:
+            no shuffling beyond the shard order).
+        pose_probability: chance that a training sample is randomly posed.
+        max_angle: largest rotation per joint of the pose augmentation, in degrees.
+        seed: seeds all randomness: training from (seed, rank, worker, epoch), evaluation from
+            (seed, asset key).
+        resampled: draw training shards with replacement on every rank (True), or give every
+            rank and worker a disjoint share of the shards (False; needs >= ranks x workers
+            shards per dataset to keep all workers busy).
+    """
+
+    def __init__(
+        self,
+        train: str | list[str] | None = None,
+        val: str | list[str] | None = None,
+        test: str | list[str] | None = None,
+        train_weights: list[float] | None = None,
+        num_points: int = 512,
+        max_joints: int = 64,
+        batch_size: int = 16,
+        num_workers: int = 2,
+        batches_per_epoch: int = 1000,
+        shuffle_buffer: int = 256,
+        pose_probability: float = 0.5,
+        max_angle: float = 45.0,
+        seed: int = 0,
+        resampled: bool = True,
+    ):
+        super().__init__()
+        if batch_size < 1 or batches_per_epoch < 1 or num_workers < 0:
+            raise ValueError("batch_size and batches_per_epoch must be >= 1 and num_workers >= 0")
+        self.save_hyperparameters()
+        self.specs = {"train": train, "val": val, "test": test}
+        self.train_weights = train_weights
+        # Built here so that a bad value fails when the CLI builds the module.
+        self.train_config = ExampleConfig(num_points, max_joints, True, pose_probability, max_angle)
+        self.eval_config = ExampleConfig(num_points, max_joints)
+        self.batch_size = batch_size
+        self.num_workers = num_workers
+        self.batches_per_epoch = batches_per_epoch
+        self.shuffle_buffer = shuffle_buffer
+        self.seed = seed
+        self.resampled = resampled
+        self.datasets: dict[str, list[list[str]]] = {}  # split -> shard URLs per dataset
+        self.skipped: Counter = Counter()  # "{split}/{reason}" -> count, whole run
+        self._unreported: Counter = Counter()
+        self._saved_env: dict[str, str | None] | None = None
+
+    # -- set-up -----------------------------------------------------------------------------
+
+    def setup(self, stage: str | None = None) -> None:
+        """Resolve (and check) the shard URLs the stage needs; publish the rank for WebDataset."""
+        self._publish_rank()
+        required = _REQUIRED_SPLIT.get(stage)
+        for split in _SPLITS_OF_STAGE.get(stage, ("train", "val", "test")):
+            if self.specs[split] is not None or split == required:
+                self._resolved(split)
+        self._check_shard_counts()
+
+    def _check_shard_counts(self) -> None:
+        world_size = 1 if self.trainer is None else self.trainer.world_size
+        train = self.datasets.get("train")
+        if train and self.train_weights is not None and len(self.train_weights) != len(train):
+            raise ValueError(f"train_weights has {len(self.train_weights)} entries for {len(train)} train datasets")
+        if train and not self.resampled and min(map(len, train)) < world_size:
+            raise ValueError(f"resampled=False needs at least one shard per rank ({world_size}) in every "
+                             f"train dataset; the smallest has {min(map(len, train))}")
+        for split in ("val", "test"):
+            shards = sum(map(len, self.datasets.get(split, [])))
+            if 0 < shards < world_size:
+                log.warning("%s data: %d shards for %d ranks; some ranks will see no %s sample",
+                            split, shards, world_size, split)
+
+    def _publish_rank(self) -> None:
+        # WebDataset's split_by_node reads RANK / WORLD_SIZE; Lightning sets neither, and workers
+        # started with spawn/forkserver have no process group, so every rank would read every
+        # shard. Environment variables are inherited by workers however they start.
+        if self.trainer is None:
+            return
+        if self._saved_env is None:
+            self._saved_env = {name: os.environ.get(name) for name in _RANK_ENV}
+        os.environ["RANK"] = str(self.trainer.global_rank)
+        os.environ["WORLD_SIZE"] = str(self.trainer.world_size)
+
+    def teardown(self, stage: str | None = None) -> None:
+        """Restore RANK / WORLD_SIZE as they were before `setup`."""
+        for name, value in (self._saved_env or {}).items():
+            if value is None:
+                os.environ.pop(name, None)
+            else:
+                os.environ[name] = value
+        self._saved_env = None
+
+    # -- loaders ----------------------------------------------------------------------------
+
+    def _current_epoch(self) -> int | None:
+        return None if self.trainer is None else self.trainer.current_epoch
+
+    def _loader_kwargs(self) -> dict:
+        return {"num_workers": self.num_workers, "pin_memory": torch.cuda.is_available()}
+
+    def _resolved(self, split: str) -> list[list[str]]:
+        if split not in self.datasets:
+            if self.specs[split] is None:
+                raise ValueError(f"RigDataModule: no {split} data given (set `{split}`)")
+            self.datasets[split] = resolve_datasets(self.specs[split], split)
+        return self.datasets[split]
+
+    def train_dataloader(self) -> EpochLoader:
+        stream = TrainStream(
+            self._resolved("train"),
+            self.train_config,
+            self.batch_size,
+            self.seed,
+            batches_per_epoch=self.batches_per_epoch,
+            weights=self.train_weights,
+            resampled=self.resampled,
+            shuffle_buffer=self.shuffle_buffer,
+        )
+        return EpochLoader(stream, epoch_fn=self._current_epoch, **self._loader_kwargs())
+
+    def _eval_dataloader(self, split: str) -> DataLoader | list:
+        if self.specs[split] is None:
+            return []  # Lightning skips the loop
+        stream = EvalStream(split, self._resolved(split), self.eval_config, self.batch_size, self.seed)
+        return DataLoader(stream, batch_size=None, **self._loader_kwargs())
+
+    def val_dataloader(self) -> DataLoader | list:
+        return self._eval_dataloader("val")
+
+    def test_dataloader(self) -> DataLoader | list:
+        return self._eval_dataloader("test")
+
+    # -- skip counts ------------------------------------------------------------------------
+
+    def on_before_batch_transfer(self, batch: dict, dataloader_idx: int) -> dict:
+        """Take the skip counts the workers put into the batch (see `streams`)."""
+        counts = batch.pop("__skipped__", None) or {}
+        self.skipped.update(counts)
+        self._unreported.update(counts)
+        return batch
+
+    def report_skipped(self, split: str) -> dict[str, int]:
+        """Counts per reason of `split` since the last report (every reason, zeros included);
+        logs a warning when anything was skipped."""
+        counts = {reason: self._unreported.pop(f"{split}/{reason}", 0) for reason in REASONS}
+        if any(counts.values()):
+            log.warning("%s data: skipped %s", split, ", ".join(f"{n} {r}" for r, n in counts.items() if n))
+        return counts
+
+
+class SkipReport(Callback):
+    """Logs `data/{split}_{reason}` (summed over ranks) at the end of every epoch.
+
+    Every rank logs every reason, so the cross-rank sums line up even where nothing was skipped.
+    """
+
+    def _report(self, trainer: L.Trainer, pl_module: L.LightningModule, split: str) -> None:
+        datamodule = trainer.datamodule
+        if not isinstance(datamodule, RigDataModule):
+            return
+        for reason, count in datamodule.report_skipped(split).items():
+            pl_module.log(f"data/{split}_{reason}", float(count), reduce_fx="sum", sync_dist=True)
+
+    def on_train_epoch_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
+        self._report(trainer, pl_module, "train")
+
+    def on_validation_epoch_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
+        self._report(trainer, pl_module, "val")
+
+    def on_test_epoch_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
+        self._report(trainer, pl_module, "test")

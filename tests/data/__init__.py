@@ -1,0 +1,1 @@
+"""Tests of rig_lightning/data."""
