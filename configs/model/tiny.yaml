@@ -1,7 +1,7 @@
 # The `tiny` preset of RigAnythingConfig (tests/test_configs.py keeps the two equal).
 network:
   num_points: 64
-  max_joints: 16
+  max_joints: 64
   use_normals: true
   width: 64
   depth: 2

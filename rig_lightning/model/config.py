@@ -88,7 +88,7 @@ PRESETS: dict[str, RigAnythingConfig] = {
     ),
     "tiny": RigAnythingConfig(
         num_points=64,
-        max_joints=16,
+        max_joints=64,  # as the data: every synthetic rig fits
         width=64,
         depth=2,
         heads=2,

@@ -12,6 +12,10 @@ Parents and the stop are chosen greedily; all randomness comes from the joint di
 draws have the same shapes and order with and without the KV cache, so both paths give the same
 skeletons for the same generator. Sequences that stop keep being computed (in lockstep, with
 their results ignored) until all have stopped or `max_joints` is reached.
+
+`predict_parents` runs the same loop with the joints given (connectivity with GT joints): step 1
+takes j_k from the given skeleton, and the stop is forbidden before its last joint and forced
+after it.
 """
 
 from __future__ import annotations
@@ -84,10 +88,11 @@ def generate(model, points: Tensor, normals: Tensor | None, *, max_joints: int =
     """Sample skeletons for (B, L, 3) points and normals (model input frame).
 
     Returns B skeletons; each has between max(min_joints, 1) and max_joints joints, root first,
-    parent index < child index. max_joints is capped at the model's `config.max_joints`. With num_samples > 1, each shape gets num_samples candidates and
-    the one with the highest `score` (mean log-probability of its connectivity choices) is
-    returned; `return_all=True` returns all candidates instead, as B lists of num_samples.
-    `temperature` scales the noise of the diffusion steps (MAR's temperature).
+    parent index < child index. max_joints is capped at the model's `config.max_joints`. With
+    num_samples > 1, each shape gets num_samples candidates and the one with the highest `score`
+    (mean log-probability of its connectivity choices) is returned; `return_all=True` returns
+    all candidates instead, as B lists of num_samples. `temperature` scales the noise of the
+    diffusion steps (MAR's temperature).
     """
     limit = model.config.max_joints
     if max_joints < 1 or not 0 <= min_joints <= max_joints or min_joints > limit:
@@ -98,28 +103,69 @@ def generate(model, points: Tensor, normals: Tensor | None, *, max_joints: int =
     context_cls = _CachedContext if use_kv_cache else _RecomputedContext
     ctx = context_cls(model, shape_tokens, num_samples, shape_tokens.shape[1] + max_joints)
     n = len(shape_tokens) * num_samples
-    device = points.device
-    rows = torch.arange(n, device=device)
+    min_count = torch.full((n,), min_joints, dtype=torch.long, device=points.device)
+    skeletons = _autoregress(model, ctx, max_joints, min_count, temperature, generator)
+    groups = [skeletons[b * num_samples : (b + 1) * num_samples] for b in range(n // num_samples)]
+    if return_all:
+        return groups
+    return [max(group, key=lambda s: s.score) for group in groups]
 
-    joints = points.new_zeros(n, max_joints, 3)
+
+@torch.no_grad()
+def predict_parents(model, points: Tensor, normals: Tensor | None,
+                    joints: list[Tensor]) -> list[Tensor]:
+    """Parents predicted for given joints (connectivity with GT joints, RigNet's protocol).
+
+    `joints` holds B (K_b, 3) tensors in BFS order (model input frame). The generation loop runs
+    with joint k taken from `joints` instead of the joint head, the stop forbidden before K_b
+    and forced after it, so every joint's parent is chosen from the skeleton built so far, as at
+    generation time. Returns B (K_b,) long tensors, -1 for the root.
+    """
+    counts = torch.tensor([len(j) for j in joints], device=points.device)
+    kmax = int(counts.max())
+    if kmax > model.config.max_joints:
+        raise ValueError(f"{kmax} joints exceed the model's limit of {model.config.max_joints}")
+    given = points.new_zeros(len(joints), kmax, 3)
+    for b, j in enumerate(joints):
+        given[b, : len(j)] = j.to(points)
+    shape_tokens = model.shape_tokenizer(points, normals)  # (B, L, d)
+    ctx = _CachedContext(model, shape_tokens, 1, shape_tokens.shape[1] + kmax)
+    skeletons = _autoregress(model, ctx, kmax, counts, 1.0, None, given=given)
+    return [s.parents for s in skeletons]
+
+
+def _autoregress(model, ctx, max_joints: int, min_count: Tensor, temperature: float,
+                 generator: torch.Generator | None, given: Tensor | None = None) -> list[Skeleton]:
+    """The generation loop for n = len(min_count) sequences; see the module docstring.
+
+    min_count (n,): the stop is not allowed before that many joints exist. given (n, K, 3):
+    joints to use instead of sampling; a sequence then ends after exactly min_count joints.
+    """
+    n, device = len(min_count), min_count.device
+    rows = torch.arange(n, device=device)
+    width = model.config.width
+    joints = torch.zeros(n, max_joints, 3, device=device, dtype=model.bos.dtype)
     parents = torch.full((n, max_joints), -1, dtype=torch.long, device=device)
-    keys = shape_tokens.new_zeros(n, max_joints, shape_tokens.shape[-1])  # outputs at T_k
+    keys = joints.new_zeros(n, max_joints, width)  # outputs at T_k
     length = torch.zeros(n, dtype=torch.long, device=device)  # accepted joints per sequence
     alive = torch.ones(n, dtype=torch.bool, device=device)
-    log_prob = points.new_zeros(n)  # sum of log q over the choices made
-    choices = torch.zeros(n, device=device)
+    log_prob = joints.new_zeros(n)  # sum of log q over the choices made
+    choices = joints.new_zeros(n)
 
     z = ctx.start()  # (n, d) = Z_0
     for k in range(max_joints):
-        j = model.joint_head.sample(z, temperature, generator)  # (n, 3)
+        if given is None:
+            j = model.joint_head.sample(z, temperature, generator)  # (n, 3)
+        else:
+            j = given[:, k]
+            alive &= k < min_count  # a given skeleton ends after its own joints
         index = torch.full((1,), k, dtype=torch.long, device=device)
         if k == 0:
             parent = torch.full((n,), -1, dtype=torch.long, device=device)
         else:
             fused = model.fused(z[:, None], j[:, None], index)  # (n, 1, d)
             logits = model.connect_logits(fused, keys[:, :k])[:, 0].float()  # (n, k + 1)
-            if k < min_joints:
-                logits[:, k] = float("-inf")  # stopping not allowed yet
+            logits[:, k] = logits[:, k].masked_fill(k < min_count, float("-inf"))  # no stop yet
             log_q = logits.log_softmax(-1)
             parent = log_q.argmax(-1)  # == k: "self", i.e. stop
             log_prob += torch.where(alive, log_q[rows, parent], 0.0)
@@ -138,11 +184,7 @@ def generate(model, points: Tensor, normals: Tensor | None, *, max_joints: int =
         keys[:, k] = z
 
     scores = log_prob / choices.clamp(min=1)
-    skeletons = [
+    return [
         Skeleton(joints[i, : length[i]].clone(), parents[i, : length[i]].clone(), float(scores[i]))
         for i in range(n)
     ]
-    groups = [skeletons[b * num_samples : (b + 1) * num_samples] for b in range(n // num_samples)]
-    if return_all:
-        return groups
-    return [max(group, key=lambda s: s.score) for group in groups]

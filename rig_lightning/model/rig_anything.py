@@ -174,6 +174,12 @@ class RigAnything(nn.Module):
             use_kv_cache=use_kv_cache, return_all=return_all,
         )
 
+    def predict_parents(self, points: Tensor, normals: Tensor | None,
+                        joints: list[Tensor]) -> list[Tensor]:
+        """Parents (B tensors (K_b,), -1 for the root) for B given (K_b, 3) joint sets in BFS
+        order: connectivity with GT joints. See `generation.predict_parents`."""
+        return generation.predict_parents(self, points, normals, joints)
+
     @torch.no_grad()
     def skinning(self, points: Tensor, normals: Tensor | None, skeletons: list[Skeleton],
                  query: Tensor | list[Tensor] | None = None,

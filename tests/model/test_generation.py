@@ -101,3 +101,26 @@ def test_joint_limits_are_checked(tiny):
     # a max_joints above the model's limit is capped
     (skeleton,) = generate(tiny, batch, max_joints=limit + 5, min_joints=limit)
     assert len(skeleton.joints) == limit
+
+
+def test_parents_for_given_joints_repeat_the_generation_choices(tiny):
+    """Given the joints a generation sampled, `predict_parents` must make the same greedy
+    parent choices (the stop is never the argmax before a skeleton's end)."""
+    model = randomize_head(tiny)
+    batch = random_batch(48, 4, [1] * 4, seed=2)
+    generated = generate(model, batch, max_joints=12)
+    parents = model.predict_parents(batch["points"], batch["normals"],
+                                    [s.joints for s in generated])
+    assert len({len(s.joints) for s in generated}) > 1  # uneven lengths in one batch
+    for skeleton, predicted in zip(generated, parents):
+        assert torch.equal(predicted, skeleton.parents)
+
+
+def test_parents_for_given_joints_form_a_tree_of_exactly_those_joints(tiny):
+    model = randomize_head(tiny)
+    batch = random_batch(32, 16, [1, 5, 16], seed=6)
+    given = [batch["joints"][b, :k] for b, k in enumerate([1, 5, 16])]
+    for joints, parents in zip(given, model.predict_parents(batch["points"], batch["normals"], given)):
+        assert_valid(Skeleton(joints, parents), len(joints), len(joints))
+    with pytest.raises(ValueError, match="limit"):
+        model.predict_parents(batch["points"][:1], batch["normals"][:1], [torch.zeros(tiny.config.max_joints + 1, 3)])
