@@ -7,7 +7,8 @@ import pygltflib
 import pytest
 import trimesh
 
-from rig_lightning.io.gltf import read_gltf, top_influences, write_gltf
+from rig_lightning.io.gltf import read_gltf
+from rig_lightning.io.gltf_writer import top_influences, write_gltf
 from rig_lightning.io.mesh import RigFileError
 from rig_lightning.rig import Rig
 

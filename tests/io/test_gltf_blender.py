@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 import trimesh
 
-from rig_lightning.io.gltf import read_gltf, top_influences, write_gltf
+from rig_lightning.io.gltf import read_gltf
+from rig_lightning.io.gltf_writer import top_influences, write_gltf
 from rig_lightning.rig import Rig
 
 bpy = pytest.importorskip("bpy")

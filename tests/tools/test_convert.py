@@ -10,7 +10,7 @@ import webdataset as wds
 
 import data_tools.convert as convert
 from data_tools.convert import FilterRules, find_inputs, run_convert
-from rig_lightning.io.gltf import top_influences, write_gltf
+from rig_lightning.io.gltf_writer import top_influences, write_gltf
 from rig_lightning.io.rignet import write_rig_info
 from rig_lightning.io.shards import decode_sample
 from rig_lightning.rig import Frame, Rig
