@@ -1,12 +1,18 @@
 #!/bin/bash
-# Train rig_lightning under SLURM:
+# Train rig_lightning under SLURM (docs/slurm.md):
 #   sbatch [sbatch options] slurm/train.sbatch CONFIG [CLI overrides ...]
-# One task per device: --ntasks-per-node must equal the devices per node; the trainer's devices
-# and num_nodes are taken from the allocation, so the same file runs on a GPU node
-# (sbatch --ntasks-per-node=8 --gpus-per-node=8 ...), on several nodes (--nodes=4) and on a
-# CPU-only cluster (sbatch --ntasks-per-node=2 ... CONFIG --trainer.accelerator=cpu).
-# Preemption: SLURM sends SIGUSR1 90 s before the end; Lightning saves hpc_ckpt_N.ckpt in the
-# run's default_root_dir and requeues the job, and the requeued job resumes from it.
+# One task per device: the trainer's devices and num_nodes are set from the allocation
+# (--ntasks-per-node and --nodes), so the sbatch options pick the machine:
+#   one node, 8 GPUs:  sbatch --gres=gpu:8 --ntasks-per-node=8 slurm/train.sbatch configs/paper.yaml
+#   4 nodes x 8 GPUs:  sbatch --nodes=4 --gres=gpu:8 --ntasks-per-node=8 slurm/train.sbatch configs/paper.yaml
+#   CPU-only nodes:    sbatch --ntasks-per-node=2 --cpus-per-task=1 slurm/train.sbatch CONFIG \
+#                        --trainer.accelerator=cpu --trainer.strategy=ddp --trainer.precision=32-true
+# Preemption: SLURM sends SIGUSR1 to the tasks 90 s before the time limit (or on
+# `scancel --signal=USR1 JOBID`); after the current step every rank saves hpc_ckpt_N.ckpt into
+# the run folder, rank 0 requeues the job, and the requeued job (same job id, hence same run
+# folder) resumes from it.
+# Environment: RUN_DIR (default runs/slurm/JOBNAME-JOBID) is the trainer's default_root_dir;
+# PYTHON (default python) is the interpreter srun starts.
 #SBATCH --job-name=rig_lightning
 #SBATCH --nodes=1
 #SBATCH --ntasks-per-node=8
@@ -21,6 +27,28 @@ if [ $# -lt 1 ]; then
 fi
 config=$1
 shift
-echo "job ${SLURM_JOB_ID} (restart ${SLURM_RESTART_COUNT:-0}) on ${SLURM_JOB_NODELIST}: ${SLURM_NNODES} nodes x ${SLURM_NTASKS_PER_NODE} tasks"
-srun "${PYTHON:-python}" -m rig_lightning fit --config "$config" \
-  --trainer.num_nodes="${SLURM_NNODES}" --trainer.devices="${SLURM_NTASKS_PER_NODE}" "$@"
+# Lightning's SLURMEnvironment takes one task per device on every node
+if [ "${SLURM_NTASKS}" -ne $((SLURM_NNODES * SLURM_NTASKS_PER_NODE)) ]; then
+  echo "train.sbatch: ${SLURM_NTASKS} tasks on ${SLURM_NNODES} nodes is not ${SLURM_NTASKS_PER_NODE} per node;" \
+    "give --ntasks-per-node (not --ntasks)" >&2
+  exit 2
+fi
+# An array task's checkpoints must not meet its siblings'; a requeued job keeps its id.
+run_id=${SLURM_ARRAY_JOB_ID:+${SLURM_ARRAY_JOB_ID}_${SLURM_ARRAY_TASK_ID}}
+run_dir=${RUN_DIR:-runs/slurm/${SLURM_JOB_NAME}-${run_id:-${SLURM_JOB_ID}}}
+if [ -n "${SLURM_CPUS_PER_TASK:-}" ]; then
+  export OMP_NUM_THREADS=${SLURM_CPUS_PER_TASK}  # torch would otherwise start a thread per core in each task
+fi
+echo "job ${SLURM_JOB_ID} (restart ${SLURM_RESTART_COUNT:-0}) on ${SLURM_JOB_NODELIST}:" \
+  "${SLURM_NNODES} nodes x ${SLURM_NTASKS_PER_NODE} tasks, run folder ${run_dir}"
+resume=()
+if [ "${SLURM_RESTART_COUNT:-0}" -gt 0 ] && compgen -G "${run_dir}/hpc_ckpt_*.ckpt" >/dev/null; then
+  # a requeued job resumes from its preemption checkpoint, even if the submission named a --ckpt_path
+  resume=(--ckpt_path=hpc)
+fi
+# Ours come last: SLURMEnvironment needs the allocation's values, whatever the configs say.
+# SlurmPreemption saves the hpc checkpoint at a step all ranks agree on (rig_lightning/preemption.py).
+srun --kill-on-bad-exit=1 "${PYTHON:-python}" -m rig_lightning fit --config "$config" "$@" \
+  --trainer.num_nodes="${SLURM_NNODES}" --trainer.devices="${SLURM_NTASKS_PER_NODE}" \
+  --trainer.default_root_dir="${run_dir}" --trainer.callbacks+=rig_lightning.preemption.SlurmPreemption \
+  "${resume[@]}"

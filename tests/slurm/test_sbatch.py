@@ -1,0 +1,122 @@
+"""slurm/train.sbatch on a real (private, single-node) Slurm cluster: a 2-task DDP fit on gloo,
+then the preemption path: SIGUSR1 -> hpc_ckpt_1.ckpt -> requeue -> the job resumes from it."""
+from __future__ import annotations
+
+import csv
+import re
+from pathlib import Path
+
+import pytest
+import torch
+import yaml
+
+REPO = Path(__file__).resolve().parents[2]
+SBATCH = REPO / "slurm" / "train.sbatch"
+
+pytestmark = pytest.mark.slow
+
+
+def sbatch_options(workdir: Path) -> list[str]:
+    """Two CPU tasks on the one node; the job runs in `workdir` and appends its log to job.out."""
+    return ["--ntasks-per-node=2", "--cpus-per-task=1", f"--chdir={workdir}", f"--output={workdir / 'job.out'}"]
+
+
+def fit_args(shards: Path, workdir: Path, steps: int) -> list[str]:
+    """train.sbatch's CONFIG and overrides: the quickstart made tiny, `steps` steps of DDP on gloo,
+    no validation, a CSV row per step under workdir/logs/quickstart/version_N."""
+    return [
+        str(REPO / "configs" / "quickstart.yaml"), "--model", str(REPO / "configs" / "model" / "tiny.yaml"),
+        f"--data.train={shards}", "--data.val=null", "--data.test=null",
+        "--data.batch_size=2", "--data.num_workers=0", f"--data.batches_per_epoch={steps}",
+        f"--trainer.max_steps={steps}", "--trainer.accelerator=cpu", "--trainer.strategy=ddp",
+        "--trainer.precision=32-true", "--trainer.enable_progress_bar=false", "--trainer.log_every_n_steps=1",
+        f"--trainer.logger.init_args.save_dir={workdir / 'logs'}",
+        "--trainer.logger.init_args.flush_logs_every_n_steps=1",
+    ]
+
+
+def version_dir(workdir: Path, version: int) -> Path:
+    """The logger's folder of the job's `version`-th run (a requeued job is a second run)."""
+    return workdir / "logs" / "quickstart" / f"version_{version}"
+
+
+def run_dir(workdir: Path, job: str) -> Path:
+    """train.sbatch's default run folder (the trainer's default_root_dir): hpc and other checkpoints."""
+    return workdir / "runs" / "slurm" / f"rig_lightning-{job}"
+
+
+def csv_rows(path: Path) -> list[dict]:
+    if not path.exists():
+        return []
+    with path.open(newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def global_step(checkpoint: Path) -> int:
+    return torch.load(checkpoint, map_location="cpu", weights_only=False)["global_step"]
+
+
+def job_fields(cluster, job: str) -> dict[str, str]:
+    """`scontrol show job` as a dict (JobState, ExitCode, Restarts, ...)."""
+    shown = cluster.run("scontrol", "show", "job", "--oneliner", job).stdout
+    return dict(field.split("=", 1) for field in shown.split() if "=" in field)
+
+
+@pytest.fixture(scope="module")
+def two_step_job(slurm_cluster, synthetic_shards, tmp_path_factory):
+    """(workdir, job id, job log) of a finished `sbatch --wait` job: 2 steps on 2 DDP tasks."""
+    workdir = tmp_path_factory.mktemp("two_step_job")
+    done = slurm_cluster.run("sbatch", "--wait", *sbatch_options(workdir), str(SBATCH),
+                             *fit_args(synthetic_shards, workdir, steps=2), timeout=240, check=False)
+    log = (workdir / "job.out").read_text()
+    assert done.returncode == 0, done.stderr + log
+    return workdir, re.search(r"Submitted batch job (\d+)", done.stdout).group(1), log
+
+
+@pytest.mark.timeout(300)
+def test_sbatch_runs_a_two_task_ddp_fit(two_step_job):
+    workdir, job, log = two_step_job
+    # both srun tasks joined one process group of two
+    assert "Initializing distributed: GLOBAL_RANK: 0, MEMBER: 1/2" in log
+    assert "Initializing distributed: GLOBAL_RANK: 1, MEMBER: 2/2" in log
+    assert "distributed_backend=gloo" in log
+    assert global_step(run_dir(workdir, job) / "checkpoints" / "last.ckpt") == 2
+    # the allocation, not the config, set devices and nodes; the run folder is keyed on the job id
+    trainer = yaml.safe_load((version_dir(workdir, 0) / "config.yaml").read_text())["trainer"]
+    assert (str(trainer["devices"]), trainer["num_nodes"]) == ("2", 1)  # devices: int or str
+    assert trainer["default_root_dir"] == f"runs/slurm/rig_lightning-{job}"
+
+
+@pytest.mark.timeout(420)
+def test_sigusr1_writes_hpc_checkpoint_and_the_requeued_job_resumes_from_it(
+        slurm_cluster, synthetic_shards, two_step_job, tmp_path):
+    steps = 40
+    # the job continues the 2-step job; once requeued it must take its own hpc checkpoint instead
+    # (Lightning alone would restore the submitted --ckpt_path again: train.sbatch adds ckpt_path=hpc)
+    earlier = run_dir(two_step_job[0], two_step_job[1]) / "checkpoints" / "last.ckpt"
+    job = slurm_cluster.run("sbatch", "--parsable", *sbatch_options(tmp_path), str(SBATCH),
+                            *fit_args(synthetic_shards, tmp_path, steps), f"--ckpt_path={earlier}").stdout.strip()
+    first = version_dir(tmp_path, 0)
+    slurm_cluster.wait_for(lambda: len(csv_rows(first / "metrics.csv")) >= 2, 180, "the first training steps")
+    # as SLURM does 90 s before the time limit (--signal=SIGUSR1@90): to the tasks, not the batch shell
+    slurm_cluster.run("scancel", "--signal=USR1", job)
+    # the checkpoint is written before the requeue: once the job is pending, the file is complete
+    slurm_cluster.wait_for(lambda: job_fields(slurm_cluster, job)["JobState"] == "PENDING", 120,
+                           "the job to be requeued")
+    hpc = run_dir(tmp_path, job) / "hpc_ckpt_1.ckpt"
+    saved = global_step(hpc)
+    assert 2 < saved < steps
+    # a requeued job may start only ~2 minutes later; let it start now
+    slurm_cluster.run("scontrol", "update", f"JobId={job}", "StartTime=now")
+    slurm_cluster.wait_for(lambda: job_fields(slurm_cluster, job)["JobState"] not in ("PENDING", "RUNNING",
+                                                                                      "COMPLETING"),
+                           240, "the requeued job to finish")
+    fields = job_fields(slurm_cluster, job)
+    log = (tmp_path / "job.out").read_text()
+    assert (fields["JobState"], fields["ExitCode"], fields["Restarts"]) == ("COMPLETED", "0:0", "1"), log
+    assert f"Restored all states from the checkpoint at {earlier}" in log
+    assert f"Saved {hpc.relative_to(tmp_path)} and requeued SLURM job {job}" in log
+    assert f"Restored all states from the checkpoint at {hpc.relative_to(tmp_path)}" in log
+    # the resumed run trained only the steps that were left, and ended at max_steps
+    assert len(csv_rows(version_dir(tmp_path, 1) / "metrics.csv")) == steps - saved
+    assert global_step(run_dir(tmp_path, job) / "checkpoints" / "last.ckpt") == steps
