@@ -157,30 +157,44 @@ def find_inputs(inputs: list[Path]) -> list[Candidate]:
 
 
 def joints_outside(vertices: np.ndarray, faces: np.ndarray, joints: np.ndarray) -> np.ndarray:
-    """How far each joint lies outside the mesh (0 inside). Inside means `trimesh.contains` for
-    a watertight mesh (after merging duplicate vertices), else a majority vote of ray parity
-    over 5 fixed directions, since `contains` is unreliable on open meshes."""
-    mesh = trimesh.Trimesh(vertices, faces, process=True)  # merged, so seams do not open it
+    """How far each joint lies outside the mesh (0 inside).
+
+    Real meshes are often several pieces that overlap (a body, eyes, clothes), and a point
+    inside two closed pieces crosses an even number of surfaces on its way out, so inside is
+    decided per connected piece (after merging duplicate vertices, so seams do not open it): a
+    joint is inside when it is inside any piece, by `trimesh.contains` for a watertight piece,
+    else by a majority vote of ray parity over 5 fixed directions (`contains` is unreliable on
+    open meshes). The distance is to the nearest point of the whole mesh."""
+    mesh = trimesh.Trimesh(vertices, faces, process=True)
     distance = trimesh.proximity.closest_point(mesh, joints)[1]
-    if mesh.is_watertight:
-        inside = mesh.contains(joints)
-    else:
-        directions = np.array(
-            [
-                [0.48, 0.6, 0.64],
-                [-0.6, 0.64, -0.48],
-                [0.64, -0.48, -0.6],
-                [-0.36, -0.48, 0.8],
-                [0.8, 0.36, -0.48],
-            ]
-        )
-        votes = np.zeros(len(joints), np.int64)
-        for direction in directions:
-            rays = np.tile(direction, (len(joints), 1))
-            _, ray = mesh.ray.intersects_id(joints, rays, multiple_hits=True)
-            votes += np.bincount(ray, minlength=len(joints)) % 2
-        inside = votes * 2 > len(directions)
+    inside = np.zeros(len(joints), bool)
+    for piece in mesh.split(only_watertight=False):
+        low, high = piece.bounds
+        candidates = np.flatnonzero(~inside & np.all((joints >= low) & (joints <= high), axis=1))
+        if len(candidates) and piece.is_watertight:
+            inside[candidates] = piece.contains(joints[candidates])
+        elif len(candidates):
+            inside[candidates] = _parity_inside(piece, joints[candidates])
     return np.where(inside, 0.0, distance)
+
+
+def _parity_inside(mesh: trimesh.Trimesh, points: np.ndarray) -> np.ndarray:
+    """Inside an open mesh: most of 5 rays from the point cross its surface an odd number of times."""
+    directions = np.array(
+        [
+            [0.48, 0.6, 0.64],
+            [-0.6, 0.64, -0.48],
+            [0.64, -0.48, -0.6],
+            [-0.36, -0.48, 0.8],
+            [0.8, 0.36, -0.48],
+        ]
+    )
+    votes = np.zeros(len(points), np.int64)
+    for direction in directions:
+        rays = np.tile(direction, (len(points), 1))
+        _, ray = mesh.ray.intersects_id(points, rays, multiple_hits=True)
+        votes += np.bincount(ray, minlength=len(points)) % 2
+    return votes * 2 > len(directions)
 
 
 def broken_rule(

@@ -2,47 +2,76 @@
 from __future__ import annotations
 
 import json
-import logging
-from collections import Counter
+from collections import Counter, defaultdict
 from pathlib import Path
 
 import numpy as np
+from webdataset.shardlists import expand_urls
 
 from rig_lightning.io.shards import SampleError, decode_sample
 
-log = logging.getLogger(__name__)
+
+def shard_urls(shards: str) -> list[str]:
+    """The shards behind SHARDS: every `*.tar` of a dataset directory, else the WebDataset URL
+    expanded (`::`, braces), one URL per shard."""
+    if Path(shards).is_dir():
+        return [str(path) for path in sorted(Path(shards).glob("*.tar"))]
+    return expand_urls(shards)
 
 
-def collect_stats(url: str) -> dict:
-    """Counts per category, joint-count and mesh-size summaries of the samples behind `url`.
+def _reason(error: Exception) -> str:
+    """A one-line reason for a shard that cannot be read (tar errors carry the stream too)."""
+    if isinstance(error, OSError) and error.strerror:
+        return error.strerror
+    return f"{type(error).__name__}: {error.args[0] if error.args else error}"
 
-    Broken samples are counted and named, not fatal.
+
+def _summary(values: list[int]) -> dict | None:
+    if not values:
+        return None
+    return {"min": int(np.min(values)), "max": int(np.max(values)),
+            "mean": float(np.mean(values)), "median": float(np.median(values))}
+
+
+def collect_stats(shards: str) -> dict:
+    """Counts per category, joint-count and mesh-size summaries of the samples in `shards`.
+
+    A broken sample or an unreadable shard (missing, truncated, not a tar) is named in
+    `broken` and skipped; samples read from a shard before it broke still count.
     """
     import webdataset as wds
 
     categories: Counter = Counter()
+    joints_by_category: dict[str, list[int]] = defaultdict(list)
     joint_counts: list[int] = []
     vertex_counts: list[int] = []
+    face_counts: list[int] = []
     broken: list[str] = []
-    dataset = wds.WebDataset(url, shardshuffle=False, handler=wds.warn_and_continue, empty_check=False)
-    for sample in dataset:
+    urls = shard_urls(shards)
+    for url in urls:
+        dataset = wds.WebDataset(url, shardshuffle=False, empty_check=False, handler=wds.reraise_exception)
         try:
-            asset = decode_sample(sample)
-        except SampleError as error:
-            broken.append(str(error))
-            continue
-        categories[asset.category] += 1
-        joint_counts.append(asset.rig.num_joints)
-        vertex_counts.append(len(asset.vertices))
-    summary = lambda values: {  # noqa: E731
-        "min": int(np.min(values)), "max": int(np.max(values)),
-        "mean": float(np.mean(values)), "median": float(np.median(values)),
-    } if values else None
+            for sample in dataset:
+                try:
+                    asset = decode_sample(sample)
+                except SampleError as error:
+                    broken.append(f"{url}: {error}")
+                    continue
+                categories[asset.category] += 1
+                joints_by_category[asset.category].append(asset.rig.num_joints)
+                joint_counts.append(asset.rig.num_joints)
+                vertex_counts.append(len(asset.vertices))
+                face_counts.append(len(asset.faces))
+        except Exception as error:  # tar, gzip and OS errors come in many types
+            broken.append(f"{url}: unreadable shard ({_reason(error)})")
     return {
+        "num_shards": len(urls),
         "num_samples": len(joint_counts),
         "categories": dict(sorted(categories.items())),
-        "joints": summary(joint_counts),
-        "vertices": summary(vertex_counts),
+        "joints": _summary(joint_counts),
+        "joints_by_category": {c: _summary(v) for c, v in sorted(joints_by_category.items())},
+        "vertices": _summary(vertex_counts),
+        "faces": _summary(face_counts),
         "joint_count_histogram": dict(sorted(Counter(joint_counts).items())),
         "broken": broken,
     }
@@ -80,10 +109,10 @@ def plot_stats(stats: dict, out: Path) -> list[Path]:
     return paths
 
 
-def run_stats(url: str, out: Path) -> dict:
-    """Write `stats.json`, `categories.png` and `joint_counts.png` for the shards at `url`."""
+def run_stats(shards: str, out: Path) -> dict:
+    """Write `stats.json`, `categories.png` and `joint_counts.png` for `shards` into `out`."""
     out.mkdir(parents=True, exist_ok=True)
-    stats = collect_stats(url)
+    stats = collect_stats(shards)
     (out / "stats.json").write_text(json.dumps(stats, indent=2))
     plot_stats(stats, out)
     return stats

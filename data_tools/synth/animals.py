@@ -13,7 +13,7 @@ from .bodies import X, Y, Z, Body, bent_points, chain_names, curve_points, mirro
 
 
 def quadruped(rng: np.random.Generator) -> Body:
-    """A random four-legged animal, 22 to 48 joints."""
+    """A random four-legged animal, 26 to 48 joints."""
     body = Body("quadruped", blend=rng.uniform(0.01, 0.03))
     length, leg = rng.uniform(0.45, 0.75), rng.uniform(0.25, 0.6)
     width = rng.uniform(0.06, 0.13)
@@ -89,7 +89,7 @@ def _leg(body: Body, rng, parent: int, top, side: int, kind: str, length: float,
 
 
 def avian(rng: np.random.Generator) -> Body:
-    """A random bird, 32 to 56 joints."""
+    """A random bird, 38 to 54 joints."""
     body = Body("bird", blend=rng.uniform(0.008, 0.02))
     length, leg = rng.uniform(0.25, 0.4), rng.uniform(0.12, 0.35)
     width = length * rng.uniform(0.25, 0.4)
@@ -109,9 +109,10 @@ def avian(rng: np.random.Generator) -> Body:
     body.part(segment_ellipsoid(center - beak * head_r * 0.5, center + beak * head_r * 0.5, head_r * 0.8, head_r * 0.9), head)
     tip = body.joint("head_end", center + beak * head_r * rng.uniform(1.6, 3.5), head)
     body.bone(head, tip, head_r * 0.45, head_r * 0.1)
+    toes = int(rng.integers(3, 5)), int(rng.integers(1, 3))  # toes per foot, joints per toe
     for side in (1, -1):
         _wing(body, rng, chest, side, width, length)
-        _bird_leg(body, rng, pelvis, side, width, leg)
+        _bird_leg(body, rng, pelvis, side, width, leg, *toes)
     _bird_tail(body, rng, pelvis, axis, width, length)
     return body
 
@@ -138,16 +139,14 @@ def _wing(body: Body, rng, chest: int, side: int, width: float, length: float) -
         body.part(plate(a + shift, b + shift, chord * 0.55, np.cross(bone, back)), joint)
 
 
-def _bird_leg(body: Body, rng, pelvis: int, side: int, width: float, length: float) -> None:
-    """Hip, knee (inside the body), ankle, foot and 3 or 4 toes of 1-2 joints each."""
+def _bird_leg(body: Body, rng, pelvis: int, side: int, width: float, length: float, toes: int, joints_per_toe: int) -> None:
+    """Hip, knee (inside the body), ankle, foot and `toes` toes of `joints_per_toe` joints each."""
     bends = [-rng.uniform(20, 50), rng.uniform(50, 90), -rng.uniform(30, 60)]
     points = bent_points([width * 0.4, -width * 0.3, 0], -Y, length * np.array([0.35, 0.45, 0.35]), X, bends)
     points = body.positions[pelvis] + points * [side, 1, 1]
     radius = width * rng.uniform(0.1, 0.16)
     names = [side_name(side, n) for n in ("hip", "knee", "ankle", "foot")]
     foot = body.chain(pelvis, points, radius * np.array([1.6, 1.1, 0.8, 0.7]), names)[-1]
-    toes = int(rng.integers(3, 5))
-    joints_per_toe = int(rng.integers(1, 3))
     for k in range(toes):
         yaw = (k - 1) * rng.uniform(25, 40) if k < 3 else 180 + rng.uniform(-20, 20)
         heading = unit(rotate(Z, Y, yaw * side) - Y * rng.uniform(0, 0.5))

@@ -11,7 +11,7 @@ LEG_PARTS = ("coxa", "femur", "tibia", "tarsus")
 
 
 def insectoid(rng: np.random.Generator) -> Body:
-    """An insect (6 legs), a spider or a scorpion (8 legs): 19 to 64 joints."""
+    """An insect (6 legs), a spider or a scorpion (8 legs): 35 to 63 joints."""
     variant = str(rng.choice(["insect", "spider", "scorpion"], p=[0.5, 0.3, 0.2]))
     body = Body(variant, blend=rng.uniform(0.005, 0.015))
     size = rng.uniform(0.08, 0.16)  # thorax length

@@ -12,6 +12,8 @@ import numpy as np
 
 from .generate import CATEGORIES, generate_asset
 
+LIGHT = np.array([0.3, 0.5, 0.8])  # direction of the light that shades the faces
+
 
 def skin_colors(weights: np.ndarray, faces: np.ndarray, seed: int = 0) -> np.ndarray:
     """RGB per face: the weight-blended colours of a random colour per joint."""
@@ -19,7 +21,7 @@ def skin_colors(weights: np.ndarray, faces: np.ndarray, seed: int = 0) -> np.nda
     return (weights @ palette)[faces].mean(1)
 
 
-def draw_asset(ax, asset, light=np.array([0.3, 0.5, 0.8])) -> None:
+def draw_asset(ax, asset, light=LIGHT) -> None:
     """Draw one asset (metric frame, y up) on a 3D matplotlib axis, seen from the front."""
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
@@ -36,7 +38,7 @@ def draw_asset(ax, asset, light=np.array([0.3, 0.5, 0.8])) -> None:
             ax.plot(*joints[[parent, child]].T, color="black", linewidth=0.8)
     ax.scatter(*joints.T, color="red", s=3, depthshade=False)
     ax.set(xlim=(-0.5, 0.5), ylim=(-0.5, 0.5), zlim=(-0.5, 0.5))
-    ax.set_box_aspect((1, 1, 1), zoom=1.15)
+    ax.set_box_aspect((1, 1, 1), zoom=1.25)
     ax.view_init(elev=15, azim=-60)
     ax.set_axis_off()
     ax.set_title(f"{asset.category} ({asset.extra.get('variant')}, {asset.rig.num_joints} j)", fontsize=7)
@@ -49,7 +51,7 @@ def render_gallery(out: Path, seed: int = 0, per_category: int = 2) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig = plt.figure(figsize=(1.9 * len(CATEGORIES), 1.9 * per_category), dpi=110)
+    fig = plt.figure(figsize=(2.0 * len(CATEGORIES), 2.0 * per_category), dpi=110)
     for row in range(per_category):
         for col, category in enumerate(CATEGORIES):
             index = row * len(CATEGORIES) + col

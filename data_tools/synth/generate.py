@@ -9,6 +9,7 @@ still gives one deterministic asset.
 """
 from __future__ import annotations
 
+from concurrent.futures import ProcessPoolExecutor
 from functools import partial
 from multiprocessing import get_context
 from pathlib import Path
@@ -112,14 +113,19 @@ def run_synth(out: Path, num: int, seed: int, shard_size: int = 256, workers: in
     """
     writer = DatasetWriter(out, shard_size=shard_size)
     make = partial(generate_asset, seed)
+    pool = None
     try:
         if workers > 1:
-            # spawn: the workers must not inherit thread pools (BLAS, torch) from the parent
-            with get_context("spawn").Pool(workers) as pool:
-                _write_all(writer, pool.imap(make, range(num), chunksize=4), num)
+            # spawn: the workers must not inherit thread pools (BLAS, torch) from the parent.
+            # An executor rather than multiprocessing.Pool: when a worker dies (killed, out of
+            # memory) the run fails with BrokenProcessPool instead of waiting forever.
+            pool = ProcessPoolExecutor(workers, mp_context=get_context("spawn"))
+            _write_all(writer, pool.map(make, range(num), chunksize=4), num)
         else:
             _write_all(writer, map(make, range(num)), num)
     finally:
+        if pool is not None:
+            pool.shutdown(cancel_futures=True)
         index = writer.close()
     return index
 

@@ -15,19 +15,22 @@ FINGERS = ("thumb", "index", "middle", "ring", "pinky")
 
 
 def humanoid(rng: np.random.Generator) -> Body:
-    """A random biped, 19 to 64 joints."""
+    """A random biped, 21 to 64 joints."""
     body = Body("humanoid", blend=rng.uniform(0.01, 0.03))
     bulk = rng.uniform(0.75, 1.35)
     leg, torso = rng.uniform(0.38, 0.52), rng.uniform(0.24, 0.34)
     hip_w, shoulder_w = rng.uniform(0.05, 0.09) * bulk, rng.uniform(0.11, 0.19)
     thigh_r, arm_r = rng.uniform(0.045, 0.065) * bulk, rng.uniform(0.03, 0.045) * bulk
 
+    # the skeleton's layout is symmetric (both sides have toes and clavicles, or neither)
+    toes, clavicles = rng.random() < 0.6, rng.random() < 0.7
+
     pelvis = body.joint("pelvis", [0, leg, 0])
     chest, neck = _torso(body, rng, pelvis, torso, hip_w + thigh_r, shoulder_w)
     head, head_center, head_r = _head(body, rng, neck, arm_r)
     for side in (1, -1):
-        _leg(body, rng, pelvis, side, hip_w, thigh_r, leg)
-    wrists = [_arm(body, rng, chest, neck, side, shoulder_w, arm_r) for side in (1, -1)]
+        _leg(body, rng, pelvis, side, hip_w, thigh_r, leg, toes)
+    wrists = [_arm(body, rng, chest, neck, side, shoulder_w, arm_r, clavicles) for side in (1, -1)]
     if rng.random() < 0.25:
         _tail(body, rng, pelvis, thigh_r)
     if rng.random() < 0.2:
@@ -65,11 +68,11 @@ def _head(body: Body, rng, neck: int, neck_r: float) -> tuple[int, np.ndarray, f
     return head, center, radius
 
 
-def _arm(body: Body, rng, chest: int, neck: int, side: int, shoulder_w: float, radius: float) -> int:
-    """Optional clavicle, shoulder, elbow and wrist of one side; returns the wrist."""
+def _arm(body: Body, rng, chest: int, neck: int, side: int, shoulder_w: float, radius: float, clavicle: bool) -> int:
+    """A clavicle (if asked), shoulder, elbow and wrist of one side; returns the wrist."""
     top = body.positions[neck]
     parent = chest
-    if rng.random() < 0.7:
+    if clavicle:
         parent = body.joint(side_name(side, "clavicle"), top + mirror([0.025, -0.03, 0.01], side), chest)
     abduction, flex, elbow = rng.uniform(0, 60), rng.uniform(-25, 35), rng.uniform(0, 60)
     direction = rotate(rotate(X, Z, -abduction), Y, -flex)  # left arm: out, down, forward
@@ -80,8 +83,8 @@ def _arm(body: Body, rng, chest: int, neck: int, side: int, shoulder_w: float, r
     return body.chain(parent, points, [radius * 1.1, radius * 0.85, radius * 0.7], names)[-1]
 
 
-def _leg(body: Body, rng, pelvis: int, side: int, hip_w: float, radius: float, length: float) -> None:
-    """Hip, knee, ankle and foot (with or without a toe joint) of one side."""
+def _leg(body: Body, rng, pelvis: int, side: int, hip_w: float, radius: float, length: float, toe: bool) -> None:
+    """Hip, knee, ankle and foot (with a toe joint if asked) of one side."""
     abduction, flex, knee = rng.uniform(0, 18), rng.uniform(-25, 30), rng.uniform(0, 45)
     direction = rotate(rotate(-Y, Z, abduction), X, -flex)
     thigh = length * rng.uniform(0.45, 0.55)
@@ -91,7 +94,7 @@ def _leg(body: Body, rng, pelvis: int, side: int, hip_w: float, radius: float, l
     foot = rng.uniform(0.08, 0.13)
     heading = rotate(Z, X, rng.uniform(-5, 25))
     start = body.positions[ankle]
-    if rng.random() < 0.6:
+    if toe:
         points = [start + heading * foot * 0.7, start + heading * foot]
         names = [side_name(side, "toe"), side_name(side, "toe_end")]
     else:

@@ -14,7 +14,7 @@ def marine(rng: np.random.Generator) -> Body:
 
 
 def fish(rng: np.random.Generator) -> Body:
-    """A random fish swimming along +z, its body swaying sideways: 13 to 36 joints."""
+    """A random fish swimming along +z, its body swaying sideways: 12 to 33 joints."""
     body = Body("fish", blend=rng.uniform(0.01, 0.03))
     height, head_at = rng.uniform(0.08, 0.2), rng.uniform(0.15, 0.3)
     width = height * rng.uniform(0.35, 0.8)
@@ -64,11 +64,11 @@ def _fins(body: Body, rng, spine: list[int], centre, thickness, width: float, he
         joints = body.chain(parent, points, np.full(len(names), width * 0.12), names)
         body.part(plate(points[0], points[-1], chord, normal), joints[0])
 
+    count = int(rng.integers(2, 4))  # joints of each pectoral fin, the same on both sides
     for side in (1, -1):
         at = 0.3
         base = centre(at) + mirror([width * thickness(at) * 0.7, -height * thickness(at) * 0.3, 0], side)
         direction = mirror(unit([1, rng.uniform(-0.8, 0.2), -rng.uniform(0.5, 2)]), side)
-        count = int(rng.integers(2, 4))
         fin(base, direction, height * rng.uniform(0.6, 1.2), height * 0.3, np.cross(direction, Z), chain_names(side_name(side, "pectoral_fin"), count))
     if rng.random() < 0.8:
         at = rng.uniform(0.35, 0.55)
@@ -89,7 +89,7 @@ def _fins(body: Body, rng, spine: list[int], centre, thickness, width: float, he
 
 def cephalopod(rng: np.random.Generator) -> Body:
     """An octopus (8 curling arms sprawled around it) or a squid (a long finned mantle, 8 short
-    arms and 2 long tentacles hanging below): 23 to 62 joints."""
+    arms and 2 long tentacles hanging below): 35 to 59 joints."""
     squid = rng.random() < 0.4
     body = Body("squid" if squid else "octopus", blend=rng.uniform(0.015, 0.04))
     head_r = rng.uniform(0.06, 0.12)

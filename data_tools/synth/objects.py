@@ -117,7 +117,7 @@ def _drawer(body: Body, rng, carcass: int, name: str, centre: np.ndarray, half: 
 
 def robot_arm(rng: np.random.Generator) -> Body:
     """A turntable on a base, 3 to 6 revolute links with motor housings, and a two-finger
-    gripper or a tool: 7 to 12 joints."""
+    gripper or a tool: 7 to 10 joints."""
     body = Body("robot_arm", rigid=True)
     base_r, base_h = rng.uniform(0.08, 0.14), rng.uniform(0.04, 0.1)
     radius = rng.uniform(0.025, 0.05)

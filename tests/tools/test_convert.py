@@ -301,3 +301,12 @@ def test_khronos_samples(tmp_path):
     assert report["num_kept"] == 2
     simple = read_shards(tmp_path / "relaxed")["RiggedSimple"]
     np.testing.assert_allclose(simple.rig.joints[:, 2], [-4.18033 / 9.150154, 0.006747 / 9.150154], atol=1e-5)
+
+
+def test_a_joint_inside_overlapping_closed_pieces_is_inside():
+    """Two overlapping closed spheres (many real meshes are unions of parts): a point in the
+    overlap crosses two surfaces on its way out, yet it lies inside the mesh."""
+    a, b = (trimesh.creation.icosphere(3, 1.0).apply_translation([x, 0, 0]) for x in (-0.5, 0.5))
+    mesh = trimesh.util.concatenate([a, b])
+    joints = np.array([[0, 0, 0], [1.2, 0, 0], [3, 0, 0]], float)
+    np.testing.assert_allclose(convert.joints_outside(mesh.vertices, mesh.faces, joints), [0, 0, 1.5], atol=0.01)
