@@ -11,7 +11,7 @@ network:
   fuse_hidden: 2048
   pair_hidden: 1024
   joint_head: diffusion
-  head_width: 512
+  head_width: 256
   head_depth: 3
   joint_scale: 4.0
   diffusion_steps: 1000

@@ -8,8 +8,9 @@ Presets:
 - ``"paper"``: the sizes of the paper's Implementation Details (12 layers, width 1024, 16 heads,
   MLP 4096, 1024 points, 64 joints, tokenizers 6/3 -> 512 -> 1024, fusing 3072 -> 2048 -> 1024,
   connectivity and skinning 2048 -> 1024 -> 1). The paper does not give the size of the
-  diffusion head; we use width 512 and 3 AdaLN blocks (MAR's head shape, narrower because our
-  target is a 3-vector, and cheap enough to run 50 sampling steps per joint on a CPU).
+  diffusion head; we use width 256 and 3 AdaLN blocks (MAR's head shape, narrower because our
+  target is a 3-vector; its block weights then fit a core's L2 cache, which halves the cost of
+  the 50 sampling steps per joint on a CPU: benchmarks/generation.py).
 - ``"small"``: a few million parameters that train usefully on 2 CPU cores.
 - ``"tiny"``: for unit tests, runs in milliseconds.
 """
@@ -45,7 +46,7 @@ class RigAnythingConfig:
 
     # next-joint head
     joint_head: JointHead = "diffusion"  # "l2" is the deterministic regression ablation
-    head_width: int = 512
+    head_width: int = 256
     head_depth: int = 3  # AdaLN residual blocks (diffusion) or hidden layers (l2)
     joint_scale: float = 4.0  # metric coordinates (in [-0.5, 0.5]) times this are the head's target
     diffusion_steps: int = 1000  # training steps of the cosine schedule

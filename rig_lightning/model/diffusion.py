@@ -129,7 +129,8 @@ class DiffusionJointHead(nn.Module):
         return [self.modulation, self.out]
 
     def embed_time(self, t: Tensor) -> Tensor:
-        return self.time_mlp(timestep_embedding(t, self.width))  # (N, w)
+        features = timestep_embedding(t, self.width).to(self.cond_proj.weight.dtype)
+        return self.time_mlp(features)  # (N, w)
 
     def modulations(self, c: Tensor) -> Tensor:
         """AdaLN parameters (..., (3 * depth + 2) * w) of all layers for conditions c (..., w):

@@ -146,7 +146,9 @@ class Transformer(nn.Module):
     def decode(self, x: Tensor, caches: list[KVCache]) -> Tensor:
         """Append (B, S, d) skeleton tokens after the cached ones: they see the whole cache and
         each other causally."""
-        mask = decode_mask(caches[0].length, x.shape[1], device=x.device)
+        # one new token sees the whole cache: no mask (the explicit all-True mask costs ~20%
+        # of the attention time of a decode step on a CPU)
+        mask = None if x.shape[1] == 1 else decode_mask(caches[0].length, x.shape[1], x.device)
         for block, cache in zip(self.blocks, caches):
             x = block(x, mask, cache)
         return self.ln_f(x)
