@@ -6,8 +6,22 @@ at epoch end, then ``metric.reset()`` (docs/metrics.md explains why not ``self.l
 """
 
 from rig_lightning.metrics import functional
-from rig_lightning.metrics.connectivity import ConnectivityMetrics
-from rig_lightning.metrics.skeleton import SkeletonMetrics
-from rig_lightning.metrics.skinning import SkinningMetrics
+
+_CLASSES = {
+    "ConnectivityMetrics": "connectivity",
+    "SkeletonMetrics": "skeleton",
+    "SkinningMetrics": "skinning",
+}
+
+
+def __getattr__(name: str):
+    # Imported on first use: the data tools' worker processes need only `feature_size`, and
+    # importing torchmetrics there costs seconds of start-up per worker.
+    if name in _CLASSES:
+        import importlib
+
+        return getattr(importlib.import_module(f"rig_lightning.metrics.{_CLASSES[name]}"), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
 
 __all__ = ["ConnectivityMetrics", "SkeletonMetrics", "SkinningMetrics", "functional"]
