@@ -28,12 +28,17 @@ trainer:
       name: quickstart
   callbacks:
     - class_path: rig_lightning.callbacks.PrintValidationMetrics
-    - class_path: lightning.pytorch.callbacks.ModelCheckpoint
+    - class_path: lightning.pytorch.callbacks.ModelCheckpoint  # the best validation IoU
       init_args:
         monitor: val/iou
         mode: max
-        save_last: true
         filename: "best-{step}"
+    # last.ckpt after every validation, for --ckpt_path last (Lightning 2.6's save_last=True only
+    # writes it when the monitored checkpoint is saved too, i.e. when IoU improved)
+    - class_path: lightning.pytorch.callbacks.ModelCheckpoint
+      init_args:
+        filename: last
+        enable_version_counter: false
     - class_path: lightning.pytorch.callbacks.EMAWeightAveraging
       init_args:
         decay: 0.995

@@ -14,6 +14,7 @@ from pathlib import Path
 import lightning as L
 import numpy as np
 import torch
+from lightning.pytorch.trainer.states import TrainerFn
 from PIL import Image
 from torch import nn
 from torchmetrics import MeanMetric
@@ -80,6 +81,7 @@ class RigLightningModule(L.LightningModule):
             self.metrics[f"{stage}_random_cd_j2j"] = MeanMetric()
         self._generated_shapes = 0
         self._picture: tuple | None = None
+        self._pending_rng_states: dict | None = None  # from a checkpoint, put back at epoch start
 
     # -- training ---------------------------------------------------------------------------
 
@@ -105,6 +107,38 @@ class RigLightningModule(L.LightningModule):
             lambda step: warmup_cosine(step, self.hparams.warmup_steps, total, self.hparams.min_lr_ratio),
         )
         return {"optimizer": optimizer, "lr_scheduler": {"scheduler": schedule, "interval": "step"}}
+
+    # -- checkpoints ------------------------------------------------------------------------
+    # Lightning restores weights, optimizer, schedule, step and callbacks (EMA) but not the random
+    # generator that draws every step's diffusion timesteps and noise. It is saved here and put
+    # back when the next training epoch starts: at that point the uninterrupted run has made the
+    # same draws since the save (Lightning, resuming, first re-enters the finished epoch and draws
+    # a DataLoader seed for it). So a run resumed at an epoch boundary takes exactly the steps the
+    # uninterrupted run takes. Under DDP rank 0 writes the checkpoint; every rank is seeded alike.
+
+    def _rng_states(self) -> dict:
+        if self._pending_rng_states is not None:  # saved again before it was put back
+            return self._pending_rng_states
+        states = {"torch": torch.get_rng_state()}
+        if torch.cuda.is_available():
+            states["torch.cuda"] = torch.cuda.get_rng_state_all()
+        return states
+
+    def on_save_checkpoint(self, checkpoint: dict) -> None:
+        checkpoint["rng_states"] = self._rng_states()
+
+    def on_load_checkpoint(self, checkpoint: dict) -> None:
+        # only when resuming a fit: loading weights for inference must not reseed the caller
+        if self._trainer is not None and self._trainer.state.fn == TrainerFn.FITTING:
+            self._pending_rng_states = checkpoint.get("rng_states")
+
+    def on_train_epoch_start(self) -> None:
+        states, self._pending_rng_states = self._pending_rng_states, None
+        if states is None:
+            return
+        torch.set_rng_state(states["torch"])
+        if "torch.cuda" in states and torch.cuda.is_available():
+            torch.cuda.set_rng_state_all(states["torch.cuda"])
 
     # -- validation and test ----------------------------------------------------------------
 
@@ -176,7 +210,12 @@ class RigLightningModule(L.LightningModule):
         self.log_dict({f"{stage}/{k}": float(v) for k, v in values.items()}, sync_dist=False)
 
     def _log_picture(self, stage: str) -> None:
-        if self._picture is None or not self.hparams.picture_shapes or not self.trainer.is_global_zero:
+        if not self.hparams.picture_shapes:
+            return
+        wandb_loggers = [logger for logger in self.loggers if hasattr(logger, "log_image")]
+        # trainer.log_dir is a broadcast under DDP: every rank asks, or rank 0 waits forever
+        folder = None if wandb_loggers else Path(self.trainer.log_dir or ".") / "images"
+        if self._picture is None or not self.trainer.is_global_zero:
             return
         points, predicted, gt = self._picture
         fig = skeleton_figure(
@@ -185,11 +224,9 @@ class RigLightningModule(L.LightningModule):
               "ground truth": (j.cpu().numpy(), q.cpu().numpy())} for p, (j, q, _) in zip(predicted, gt)],
         )
         png = figure_to_png(fig)
-        wandb_loggers = [logger for logger in self.loggers if hasattr(logger, "log_image")]
         for logger in wandb_loggers:
             logger.log_image(f"{stage}/skeletons", [Image.open(io.BytesIO(png))], step=self.global_step)
-        if not wandb_loggers:
-            folder = Path(self.trainer.log_dir or ".") / "images"
+        if folder is not None:
             folder.mkdir(parents=True, exist_ok=True)
             (folder / f"{stage}_epoch{self.current_epoch:03d}_step{self.global_step}.png").write_bytes(png)
 

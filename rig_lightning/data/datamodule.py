@@ -25,6 +25,14 @@ _REQUIRED_SPLIT = {"fit": "train", "validate": "val", "test": "test"}
 _RANK_ENV = ("RANK", "WORLD_SIZE")
 
 
+def splits_read(stage: str | None, specs: dict[str, object]) -> list[str]:
+    """The splits that `stage` reads given the data `specs` (split -> spec or None): the ones it
+    may use that are set, and the one it cannot do without even when unset."""
+    required = _REQUIRED_SPLIT.get(stage)
+    return [split for split in _SPLITS_OF_STAGE.get(stage, ("train", "val", "test"))
+            if specs.get(split) is not None or split == required]
+
+
 class EpochLoader(DataLoader):
     """A DataLoader over a `TrainStream` that tells the stream its epoch before each pass.
 
@@ -115,10 +123,8 @@ class RigDataModule(L.LightningDataModule):
     def setup(self, stage: str | None = None) -> None:
         """Resolve (and check) the shard URLs the stage needs; publish the rank for WebDataset."""
         self._publish_rank()
-        required = _REQUIRED_SPLIT.get(stage)
-        for split in _SPLITS_OF_STAGE.get(stage, ("train", "val", "test")):
-            if self.specs[split] is not None or split == required:
-                self._resolved(split)
+        for split in splits_read(stage, self.specs):
+            self._resolved(split)
         self._check_shard_counts()
 
     def _check_shard_counts(self) -> None:
