@@ -11,6 +11,7 @@ SHOWN = (  # (logged key, printed label) of the validation summary line
     ("val/iou", "IoU"),
     ("val/precision", "precision"),
     ("val/recall", "recall"),
+    ("val/joint_count_error", "joint-count error"),
     ("val/cd_b2b", "CD-B2B"),
     ("val/connectivity_accuracy", "connectivity acc."),
     ("val/skin_avg_l1", "skin L1"),

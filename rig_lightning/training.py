@@ -79,6 +79,8 @@ class RigLightningModule(L.LightningModule):
             self.metrics[f"{stage}_skinning"] = SkinningMetrics()
             # CD-J2J of as many random surface points as GT joints: the "learned nothing" level
             self.metrics[f"{stage}_random_cd_j2j"] = MeanMetric()
+            # |generated joints - GT joints| per shape: does it stop at the right length?
+            self.metrics[f"{stage}_joint_count_error"] = MeanMetric()
         self._generated_shapes = 0
         self._picture: tuple | None = None
         self._pending_rng_states: dict | None = None  # from a checkpoint, put back at epoch start
@@ -182,6 +184,8 @@ class RigLightningModule(L.LightningModule):
         weights = self.network.skinning(points, normals, gt_skeletons)
         gt_weights = [batch["skin"][i, :, : len(j)] for i, j in enumerate(gt_joints)]
         self.metrics[f"{stage}_skinning"].update(weights, gt_weights)
+        for skeleton, joints in zip(predicted, gt_joints):
+            self.metrics[f"{stage}_joint_count_error"].update(abs(len(skeleton.joints) - len(joints)))
         rng = np.random.default_rng(0)
         for cloud, joints in zip(points.cpu().numpy(), gt_joints):
             chosen = cloud[rng.choice(len(cloud), size=len(joints), replace=False)]
@@ -204,9 +208,10 @@ class RigLightningModule(L.LightningModule):
             # every class reports num_shapes; the skeleton's (with num_invalid) is the one kept
             values.update({k: v for k, v in metric.compute().items() if name == "skeleton" or k != "num_shapes"})
             metric.reset()
-        random = self.metrics[f"{stage}_random_cd_j2j"]
-        values["random_cd_j2j"] = float(random.compute())
-        random.reset()
+        for name in ("random_cd_j2j", "joint_count_error"):
+            mean = self.metrics[f"{stage}_{name}"]
+            values[name] = float(mean.compute())
+            mean.reset()
         self.log_dict({f"{stage}/{k}": float(v) for k, v in values.items()}, sync_dist=False)
 
     def _log_picture(self, stage: str) -> None:

@@ -1,0 +1,142 @@
+"""Learning curves on a CPU: how fast a config learns, measured by real generation.
+
+    # one run: train for 30 minutes of training time, validate every 100 steps
+    python benchmarks/learning_curve.py run --out results/curves/small.csv --minutes 30 \
+        --every 100 -- --config configs/synthetic_small.yaml --data.train=data/synth ...
+    # several runs on one plot (metrics against minutes and against samples seen)
+    python benchmarks/learning_curve.py plot results/curves/*.csv --out docs/images/curves.png
+
+`run` builds the trainer exactly as `rig-lightning fit` does (everything after `--` is passed to
+LightningCLI), then trains until `--minutes` of training time have passed; validation runs every
+`--every` steps and its time is not counted. Validation is the trainer's own: teacher-forced
+losses on every validation shape, and real generation (not teacher forcing) scored with the
+metrics on `generation_shapes` shapes (set it to the size of the validation set to score all of
+them). Every validation appends a row to the CSV: minutes of training, samples seen, step, and
+every logged value (val/cd_j2j, val/iou, val/joint_count_error, val/connectivity_accuracy,
+val/skin_avg_l1, val/random_cd_j2j, the loss terms, the last train losses).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import sys
+import time
+from pathlib import Path
+
+import lightning as L
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+from rig_lightning.cli import cli_main  # noqa: E402
+
+PLOTTED = ("val/cd_j2j", "val/iou", "val/joint_count_error", "val/connectivity_accuracy",
+           "val/skin_avg_l1", "val/joint")
+
+
+class TrainingClock(L.Callback):
+    """Counts training time (wall time minus validation), stops the fit after `minutes` and
+    writes one CSV row per validation."""
+
+    def __init__(self, minutes: float, out: Path):
+        self.budget = minutes * 60
+        self.out = out
+        self.rows: list[dict] = []
+        self.started = self.paused = 0.0
+        self.paused_total = 0.0
+
+    def training_seconds(self) -> float:
+        return time.perf_counter() - self.started - self.paused_total
+
+    def on_train_start(self, trainer, pl_module) -> None:
+        self.started = time.perf_counter()
+
+    def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx) -> None:
+        if self.training_seconds() >= self.budget:
+            trainer.should_stop = True
+
+    def on_validation_start(self, trainer, pl_module) -> None:
+        self.paused = time.perf_counter()
+
+    def on_validation_end(self, trainer, pl_module) -> None:
+        self.paused_total += time.perf_counter() - self.paused
+        if trainer.sanity_checking:
+            return
+        batch_size = trainer.datamodule.batch_size * trainer.world_size
+        row = {"minutes": self.training_seconds() / 60, "samples": trainer.global_step * batch_size,
+               "step": trainer.global_step}
+        row.update({k: float(v) for k, v in sorted(trainer.callback_metrics.items())})
+        self.rows.append(row)
+        names = sorted({key for r in self.rows for key in r}, key=lambda k: (k not in row, k))
+        self.out.parent.mkdir(parents=True, exist_ok=True)
+        with self.out.open("w", newline="") as file:
+            writer = csv.DictWriter(file, fieldnames=names)
+            writer.writeheader()
+            writer.writerows(self.rows)
+        print(f"[curve] {row['minutes']:.1f} min, {row['samples']} samples: "
+              + ", ".join(f"{k}={row[k]:.4f}" for k in PLOTTED if k in row), flush=True)
+
+
+def run(out: Path, minutes: float, every: int, cli_args: list[str]) -> None:
+    clock = TrainingClock(minutes, out)
+    cli = cli_main(cli_args + ["--trainer.max_time=null", "--trainer.max_steps=-1",
+                               f"--trainer.val_check_interval={every}",
+                               "--trainer.check_val_every_n_epoch=null"], run=False)
+    cli.trainer.callbacks.append(clock)
+    cli.trainer.fit(cli.model, datamodule=cli.datamodule)
+
+
+def plot(curves: list[Path], out: Path) -> None:
+    runs = {}
+    for path in curves:
+        with path.open() as file:
+            runs[path.stem] = [{k: float(v) for k, v in row.items() if v != ""} for row in csv.DictReader(file)]
+    fig, axes = plt.subplots(2, len(PLOTTED), figsize=(3.2 * len(PLOTTED), 6), squeeze=False)
+    for row, x in enumerate(("minutes", "samples")):
+        for col, name in enumerate(PLOTTED):
+            ax = axes[row, col]
+            for label, rows in runs.items():
+                points = [(r[x], r[name]) for r in rows if name in r]
+                if points:
+                    ax.plot(*zip(*points), marker=".", label=label)
+            if name == "val/cd_j2j":
+                baseline = [r["val/random_cd_j2j"] for rows in runs.values() for r in rows
+                            if "val/random_cd_j2j" in r]
+                if baseline:
+                    ax.axhline(sum(baseline) / len(baseline), color="gray", ls="--", label="random joints")
+            ax.set_title(name.removeprefix("val/"), fontsize=9)
+            ax.set_xlabel("training minutes" if x == "minutes" else "samples seen", fontsize=8)
+            ax.tick_params(labelsize=7)
+    axes[0, 0].legend(fontsize=7)
+    fig.tight_layout()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=90)
+    print(f"wrote {out}")
+
+
+def main(argv: list[str] | None = None) -> None:
+    argv = sys.argv[1:] if argv is None else argv
+    cli_args: list[str] = []
+    if "--" in argv:
+        cut = argv.index("--")
+        argv, cli_args = argv[:cut], argv[cut + 1 :]
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    commands = parser.add_subparsers(dest="command", required=True)
+    run_parser = commands.add_parser("run", help="train one config and record its curve")
+    run_parser.add_argument("--out", type=Path, required=True, help="CSV to write")
+    run_parser.add_argument("--minutes", type=float, required=True, help="training time budget")
+    run_parser.add_argument("--every", type=int, default=100, help="validate every N steps")
+    plot_parser = commands.add_parser("plot", help="draw several curves on one figure")
+    plot_parser.add_argument("curves", type=Path, nargs="+")
+    plot_parser.add_argument("--out", type=Path, required=True, help="PNG to write")
+    args = parser.parse_args(argv)
+    if args.command == "run":
+        run(args.out, args.minutes, args.every, cli_args)
+    else:
+        plot(args.curves, args.out)
+
+
+if __name__ == "__main__":
+    main()
