@@ -134,3 +134,19 @@ def test_bf16_mixed_fit_on_cpu_keeps_losses_in_float32(tmp_path, tiny_fit_args):
     assert all(v.dtype == torch.float32 for v in losses.values())
     metrics = cli.trainer.callback_metrics
     assert torch.isfinite(metrics["train/loss"]) and torch.isfinite(metrics["val/cd_j2j"])
+
+
+def test_predict_rigs_every_test_sample_once(fitted, tiny_fit_args, synthetic_shards, tmp_path):
+    import json
+
+    _, run = fitted
+    cli = cli_main(["predict", *tiny_fit_args(tmp_path, 1), "--ckpt_path", str(run / "checkpoints" / "last.ckpt")])
+    predictions = [item for batch in cli.trainer.predict_loop.predictions for item in batch]
+    index = json.loads((synthetic_shards / "index.json").read_text())
+    assert len(predictions) == index["splits"]["test"]["num_samples"]
+    assert len({p["key"] for p in predictions}) == len(predictions)
+    for p in predictions:
+        k = len(p["joints"])
+        assert p["parents"][0] == -1 and torch.all(p["parents"][1:] < torch.arange(1, k))
+        assert p["weights"].shape == (cli.datamodule.eval_config.num_points, k)
+        torch.testing.assert_close(p["weights"].sum(-1), torch.ones(len(p["weights"])))

@@ -20,8 +20,9 @@ from rig_lightning.data.streams import REASONS, EvalStream, TrainStream
 
 log = logging.getLogger(__name__)
 
-_SPLITS_OF_STAGE = {"fit": ("train", "val"), "validate": ("val",), "test": ("test",), "predict": ()}
-_REQUIRED_SPLIT = {"fit": "train", "validate": "val", "test": "test"}
+# `predict` rigs the test shards (no augmentation, every sample once, like `test`)
+_SPLITS_OF_STAGE = {"fit": ("train", "val"), "validate": ("val",), "test": ("test",), "predict": ("test",)}
+_REQUIRED_SPLIT = {"fit": "train", "validate": "val", "test": "test", "predict": "test"}
 _RANK_ENV = ("RANK", "WORLD_SIZE")
 
 
@@ -199,6 +200,9 @@ class RigDataModule(L.LightningDataModule):
         return self._eval_dataloader("val")
 
     def test_dataloader(self) -> DataLoader | list:
+        return self._eval_dataloader("test")
+
+    def predict_dataloader(self) -> DataLoader | list:
         return self._eval_dataloader("test")
 
     # -- skip counts ------------------------------------------------------------------------
