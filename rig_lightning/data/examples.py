@@ -38,6 +38,7 @@ class ExampleConfig:
     random_order: bool = False  # random sibling order in the BFS serialisation
     pose_probability: float = 0.0
     max_angle: float = 45.0  # degrees
+    keep_mesh: bool = False  # carry the (unposed) mesh too, for metrics on its vertices
 
     def __post_init__(self) -> None:
         if self.num_points < 1 or self.max_joints < 1:
@@ -61,6 +62,8 @@ class Example:
     feature_size: np.ndarray  # (K,) float32, NaN when the shard stores none
     order: np.ndarray  # (K,) int64
     scale: float
+    # with keep_mesh: vertices (V, 3), faces (F, 3) and vertex skin (V, K) in BFS joint order
+    mesh: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
 
 def key_generator(seed: int, key: str) -> np.random.Generator:
@@ -100,6 +103,7 @@ def make_example(asset: Asset, config: ExampleConfig, rng: np.random.Generator) 
         feature_size=(feature_size * scale).astype(np.float32),
         order=order,
         scale=float(scale),
+        mesh=(asset.vertices, asset.faces, rig.weights) if config.keep_mesh else None,
     )
 
 
@@ -117,7 +121,7 @@ def collate(examples: list[Example], max_joints: int) -> dict:
         parents[row, :k] = example.parents
         skin[row, :, :k] = example.skin
         feature_size[row, :k] = example.feature_size
-    return {
+    batch = {
         "points": torch.from_numpy(np.stack([example.points for example in examples])),
         "normals": torch.from_numpy(np.stack([example.normals for example in examples])),
         "joints": torch.from_numpy(joints),
@@ -128,3 +132,7 @@ def collate(examples: list[Example], max_joints: int) -> dict:
         "feature_size": torch.from_numpy(feature_size),
         "__key__": [example.key for example in examples],
     }
+    if examples[0].mesh is not None:  # lists: meshes differ in size
+        for index, name in enumerate(("mesh_vertices", "mesh_faces", "mesh_skin")):
+            batch[name] = [torch.from_numpy(np.asarray(example.mesh[index])) for example in examples]
+    return batch

@@ -102,11 +102,14 @@ def load_mesh(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     if not path.is_file():
         raise RigFileError(path, None, "no such file")
     try:
-        mesh = trimesh.load(str(path), force="mesh", process=False)
+        scene = trimesh.load_scene(str(path), process=False)
+        mesh = scene.to_mesh()  # what trimesh.load(force="mesh") does, keeping the scene to look at
     except Exception as error:  # trimesh raises many types for unreadable files
         raise RigFileError(path, None, f"not a readable mesh ({type(error).__name__}: {error})") from None
     vertices = np.asarray(getattr(mesh, "vertices", np.zeros((0, 3))), np.float32).reshape(-1, 3)
     faces = np.asarray(getattr(mesh, "faces", np.zeros((0, 3))), np.int64).reshape(-1, 3)
+    if len(faces) == 0 and any(isinstance(g, trimesh.PointCloud) for g in scene.geometry.values()):
+        raise RigFileError(path, None, "a point cloud without faces; a surface mesh is needed")
     check_mesh(vertices, faces, path)
     return vertices, faces.astype(np.int32)
 
