@@ -1,0 +1,304 @@
+"""`rig-lightning export`: a training checkpoint -> a plain model folder, and `load_model`.
+
+An exported model folder holds three files:
+
+- `model.safetensors`: the network's weights (`RigAnything.state_dict()`, float32 or float16).
+  When the run used Lightning's `EMAWeightAveraging`, the checkpoint's `state_dict` already holds
+  the averaged weights (the callback moves the live ones to `current_model_state`), and those are
+  the ones exported.
+- `config.json`: `dataclasses.asdict(RigAnythingConfig)`, all that rebuilds the network.
+- `README.md`: a model card (training settings, steps, data, validation metrics).
+
+`load_model` reads such a folder (with `rig_lightning.model` and `safetensors` only) or a
+`.ckpt` directly; `shipped_model_dir` is the model inside the installed package.
+"""
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import math
+from datetime import datetime, timezone
+from importlib import resources
+from pathlib import Path
+
+import torch
+
+from rig_lightning.model import RigAnything, RigAnythingConfig
+
+CONFIG_FILE = "config.json"
+WEIGHTS_FILE = "model.safetensors"
+CARD_FILE = "README.md"
+NETWORK_PREFIX = "network."  # RigLightningModule keeps the network as `self.network`
+DTYPES = {"float32": torch.float32, "float16": torch.float16}
+
+
+class ModelError(ValueError):
+    """A model path that cannot be loaded or exported; the message names the path."""
+
+
+def shipped_model_dir() -> Path | None:
+    """The model shipped inside the package (`rig_lightning/assets/model/`), or None when this
+    install has none."""
+    folder = resources.files("rig_lightning") / "assets" / "model"
+    if not (folder / CONFIG_FILE).is_file() or not (folder / WEIGHTS_FILE).is_file():
+        return None
+    return Path(str(folder))
+
+
+def resolve_model_path(model: str | Path | None) -> Path:
+    """`model` as a path, or the shipped model when None; raises ModelError if there is none."""
+    if model is not None:
+        return Path(model)
+    shipped = shipped_model_dir()
+    if shipped is None:
+        raise ModelError("no shipped model in this install; pass --model DIR or a .ckpt")
+    return shipped
+
+
+# ---------------------------------------------------------------------------------------------
+# Reading checkpoints
+
+
+def read_checkpoint(path: str | Path) -> dict:
+    """A Lightning checkpoint as a dict (tensors on the CPU). Loads with `weights_only=True`:
+    only tensors, plain containers and `RigAnythingConfig` are accepted, so no code runs."""
+    path = Path(path)
+    if not path.is_file():
+        raise ModelError(f"{path}: no such checkpoint file")
+    try:
+        with torch.serialization.safe_globals([RigAnythingConfig]):
+            checkpoint = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as error:  # zip, pickle and unpickling-policy errors all mean "not ours"
+        raise ModelError(f"{path}: not a readable checkpoint ({type(error).__name__}: {error})") from None
+    if not isinstance(checkpoint, dict) or "state_dict" not in checkpoint:
+        raise ModelError(f"{path}: not a Lightning checkpoint (no state_dict)")
+    return checkpoint
+
+
+def network_config(checkpoint: dict, path: str | Path) -> RigAnythingConfig:
+    """The network config saved in a checkpoint's `hyper_parameters["network"]`."""
+    network = (checkpoint.get("hyper_parameters") or {}).get("network")
+    if isinstance(network, RigAnythingConfig):
+        return network
+    if isinstance(network, dict):
+        return config_from_dict(network, path)
+    raise ModelError(f"{path}: the checkpoint has no hyper_parameters['network'] (not a RigLightningModule?)")
+
+
+def network_state(checkpoint: dict, path: str | Path) -> dict[str, torch.Tensor]:
+    """The network's weights from a checkpoint's `state_dict` (EMA weights when the run averaged)."""
+    state = {
+        key[len(NETWORK_PREFIX):]: value
+        for key, value in checkpoint["state_dict"].items()
+        if key.startswith(NETWORK_PREFIX)
+    }
+    if not state:
+        raise ModelError(f"{path}: the checkpoint's state_dict has no '{NETWORK_PREFIX}*' weights")
+    return state
+
+
+def config_from_dict(values: dict, path: str | Path) -> RigAnythingConfig:
+    """`RigAnythingConfig(**values)` with a clear error for unknown or invalid fields."""
+    known = {f.name for f in dataclasses.fields(RigAnythingConfig)}
+    unknown = sorted(set(values) - known)
+    if unknown:
+        raise ModelError(f"{path}: unknown network config fields {unknown} (made by a newer rig_lightning?)")
+    try:
+        return RigAnythingConfig(**values)
+    except (TypeError, ValueError) as error:
+        raise ModelError(f"{path}: invalid network config ({error})") from None
+
+
+# ---------------------------------------------------------------------------------------------
+# Loading
+
+
+def load_model(path: str | Path) -> RigAnything:
+    """A `RigAnything` in eval mode, float32, on the CPU, from an exported folder (config.json +
+    model.safetensors, float32 or float16) or a `.ckpt`. Raises ModelError naming the path."""
+    path = Path(path)
+    if path.is_dir():
+        config, state = _read_folder(path)
+    elif path.suffix == ".ckpt":
+        checkpoint = read_checkpoint(path)
+        config, state = network_config(checkpoint, path), network_state(checkpoint, path)
+    elif not path.exists():
+        raise ModelError(f"{path}: no such model folder or checkpoint")
+    else:
+        raise ModelError(f"{path}: a model is an exported folder or a .ckpt file")
+    model = RigAnything(config)
+    state = {key: value.float() if value.is_floating_point() else value for key, value in state.items()}
+    try:
+        model.load_state_dict(state)
+    except RuntimeError as error:
+        raise ModelError(f"{path}: the weights do not fit the config ({error})") from None
+    return model.eval()
+
+
+def _read_folder(folder: Path) -> tuple[RigAnythingConfig, dict[str, torch.Tensor]]:
+    from safetensors import SafetensorError
+    from safetensors.torch import load_file
+
+    config_path, weights_path = folder / CONFIG_FILE, folder / WEIGHTS_FILE
+    for needed in (config_path, weights_path):
+        if not needed.is_file():
+            raise ModelError(f"{folder}: not an exported model folder (no {needed.name})")
+    try:
+        values = json.loads(config_path.read_text())
+    except (OSError, ValueError) as error:
+        raise ModelError(f"{config_path}: not readable JSON ({error})") from None
+    if not isinstance(values, dict):
+        raise ModelError(f"{config_path}: expected a JSON object of network config fields")
+    try:
+        state = load_file(weights_path)
+    except (OSError, SafetensorError) as error:
+        raise ModelError(f"{weights_path}: not a readable safetensors file ({error})") from None
+    return config_from_dict(values, config_path), state
+
+
+# ---------------------------------------------------------------------------------------------
+# Exporting
+
+
+def save_model(model: RigAnything, folder: str | Path, dtype: str = "float32", source: str = "") -> dict:
+    """Write `model` as `folder/model.safetensors` + `folder/config.json` (the folder is created;
+    existing files are replaced). Returns the tensors written."""
+    from safetensors.torch import save_file
+
+    if dtype not in DTYPES:
+        raise ModelError(f"dtype must be one of {sorted(DTYPES)}, got {dtype!r}")
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    tensors = {
+        key: (value.to(DTYPES[dtype]) if value.is_floating_point() else value).contiguous()
+        for key, value in model.state_dict().items()
+    }
+    save_file(tensors, folder / WEIGHTS_FILE, metadata={"format": "pt", "source": source})
+    (folder / CONFIG_FILE).write_text(json.dumps(dataclasses.asdict(model.config), indent=2) + "\n")
+    return tensors
+
+
+def export(ckpt: Path, out: Path, overwrite: bool = False, dtype: str = "float32") -> int:
+    """Export a training checkpoint as a plain model folder (model.safetensors, config.json,
+    README.md); EMA weights when the run used them.
+
+    Args:
+        ckpt: the Lightning checkpoint (`.ckpt`) of a `rig-lightning fit` run.
+        out: the folder to write; refused when it exists and is not empty, unless --overwrite.
+        overwrite: replace the model files in a non-empty OUT.
+        dtype: float32, or float16 for half the file size (loaded back as float32).
+
+    Returns the exit code (0).
+    """
+    ckpt, out = Path(ckpt), Path(out)
+    if dtype not in DTYPES:
+        raise ModelError(f"--dtype must be one of {sorted(DTYPES)}, got {dtype!r}")
+    if out.exists() and not out.is_dir():
+        raise ModelError(f"{out}: exists and is not a folder")
+    if out.is_dir() and any(out.iterdir()) and not overwrite:
+        raise ModelError(f"{out}: the folder is not empty; pass --overwrite to replace its model files")
+    checkpoint = read_checkpoint(ckpt)
+    config = network_config(checkpoint, ckpt)
+    model = RigAnything(config)
+    try:  # a mismatch fails here, before anything is written
+        model.load_state_dict(network_state(checkpoint, ckpt))
+    except RuntimeError as error:
+        raise ModelError(f"{ckpt}: the weights do not fit the network config ({error})") from None
+    tensors = save_model(model, out, dtype, source=ckpt.name)
+    (out / CARD_FILE).write_text(model_card(checkpoint, ckpt, config, tensors, dtype))
+    print(f"exported {ckpt} -> {out} ({WEIGHTS_FILE}, {CONFIG_FILE}, {CARD_FILE})")
+    return 0
+
+
+def _is_ema(checkpoint: dict) -> bool:
+    # EMAWeightAveraging.on_save_checkpoint moves the live weights to `current_model_state`
+    return "current_model_state" in checkpoint
+
+
+def _plain(value):
+    """A JSON/Markdown-friendly version of a hyper-parameter value."""
+    if isinstance(value, torch.Tensor):
+        return value.item() if value.numel() == 1 else value.tolist()
+    if dataclasses.is_dataclass(value):
+        return dataclasses.asdict(value)
+    return value
+
+
+def run_log(ckpt: Path) -> Path | None:
+    """The CSV logger's `metrics.csv` of the run a checkpoint belongs to, if there is one: in the
+    folder above `checkpoints/` or in a `<name>/version_N/` below it (the newest)."""
+    run = ckpt.resolve().parent.parent
+    logs = [run / "metrics.csv", *run.glob("*/version_*/metrics.csv")]
+    logs = [log for log in logs if log.is_file()]
+    return max(logs, key=lambda log: log.stat().st_mtime) if logs else None
+
+
+def validation_metrics(checkpoint: dict, ckpt: Path) -> dict[str, float]:
+    """Validation numbers known to a checkpoint: the ModelCheckpoint callback's monitored value
+    and, when the run's CSV log is found (`run_log`), the last row of its `val/*` columns."""
+    metrics: dict[str, float] = {}
+    for name, state in (checkpoint.get("callbacks") or {}).items():
+        if name.startswith("ModelCheckpoint") and isinstance(state, dict) and state.get("monitor"):
+            for key in ("best_model_score", "current_score"):
+                if state.get(key) is not None:
+                    metrics[f"{state['monitor']} ({key.split('_')[0]})"] = float(_plain(state[key]))
+    log = run_log(ckpt)
+    if log is not None:
+        with log.open(newline="") as file:
+            rows = [row for row in csv.DictReader(file) if any(row.get(k) for k in row if k.startswith("val/"))]
+        if rows:
+            metrics[f"{log.name} step"] = int(rows[-1].get("step") or -1)
+            metrics |= {k: float(v) for k, v in rows[-1].items() if k.startswith("val/") and v}
+    return metrics
+
+
+def model_card(checkpoint: dict, ckpt: Path, config: RigAnythingConfig, tensors: dict, dtype: str) -> str:
+    """The README.md of an exported model: where it came from and how it was trained."""
+    parameters = sum(t.numel() for t in tensors.values())
+    hparams = {k: _plain(v) for k, v in (checkpoint.get("hyper_parameters") or {}).items()
+               if k != "network" and not k.startswith("_")}
+    data = {k: _plain(v) for k, v in (checkpoint.get("datamodule_hyper_parameters") or {}).items()
+            if not k.startswith("_")}
+    lines = [
+        "# RigAnything model (rig_lightning)",
+        "",
+        f"Exported from `{ckpt.name}` on {datetime.now(timezone.utc):%Y-%m-%d %H:%M} UTC by `rig-lightning export`.",
+        f"Weights: {'EMA (EMAWeightAveraging)' if _is_ema(checkpoint) else 'live (no weight averaging in the run)'}, "
+        f"stored as {dtype}, {parameters / 1e6:.2f} M parameters.",
+        f"Training: {checkpoint.get('global_step', '?')} optimizer steps, epoch {checkpoint.get('epoch', '?')}, "
+        f"Lightning {checkpoint.get('pytorch-lightning_version', '?')}.",
+        "",
+        "Use: `rig-lightning rig mesh.obj --model THIS_FOLDER --out rigged/`; in Python, "
+        "`rig_lightning.export.load_model(THIS_FOLDER)`. Inputs and outputs are in the model input "
+        "frame (bounding box centred, longest side 1; docs/contracts.md).",
+        "",
+        "## Network (config.json)",
+        "",
+        *_table(dataclasses.asdict(config)),
+        "",
+        "## Training settings",
+        "",
+        *_table(hparams),
+        "",
+        "## Data",
+        "",
+        *(_table(data) if data else ["(not recorded in the checkpoint)"]),
+        "",
+        "## Validation metrics",
+        "",
+        *(_table(validation_metrics(checkpoint, ckpt)) or ["(none recorded)"]),
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def _table(values: dict) -> list[str]:
+    """A two-column Markdown table (empty list for no values)."""
+    if not values:
+        return []
+    return ["| key | value |", "|---|---|", *(f"| `{k}` | {_cell(v)} |" for k, v in values.items())]
+
+
+def _cell(value) -> str:
+    return f"{value:.4g}" if isinstance(value, float) and math.isfinite(value) else str(value)

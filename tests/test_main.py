@@ -1,0 +1,67 @@
+"""`rig-lightning` dispatch: typed subcommands, LightningCLI for the rest, the shipped model."""
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from rig_lightning import __main__ as entry
+from rig_lightning.export import save_model
+from rig_lightning.model import RigAnything
+
+
+def test_lightning_subcommands_go_to_lightning_cli(monkeypatch):
+    seen = []
+    monkeypatch.setattr("rig_lightning.cli.cli_main", seen.append)
+    assert entry.main(["fit", "--config", "x.yaml"]) == 0
+    assert seen == [["fit", "--config", "x.yaml"]]
+
+
+def test_the_command_line_follows_the_signature():
+    def command(inputs: list[str], out: Path, max_joints: int = 64, model: str | None = None,
+                overwrite: bool = False) -> int:
+        """Do it.
+
+        Args:
+            inputs: files,
+                or folders.
+            out: where.
+        """
+
+    parser = entry.build_parser("command", command)
+    args = parser.parse_args(["a.obj", "b", "--out", "o", "--max-joints", "5", "--overwrite"])
+    assert vars(args) == {"inputs": ["a.obj", "b"], "out": Path("o"), "max_joints": 5, "model": None,
+                          "overwrite": True}
+    assert parser.parse_args(["a", "--out", "o"]).max_joints == 64
+    assert "files, or folders." in parser.format_help()
+    with pytest.raises(SystemExit):
+        parser.parse_args(["a.obj"])  # --out is required
+
+
+def test_without_a_shipped_model_rig_says_so_in_one_line(monkeypatch, tmp_path, capsys):
+    monkeypatch.setattr("rig_lightning.export.shipped_model_dir", lambda: None)
+    assert entry.main(["rig", str(tmp_path / "a.obj"), "--out", str(tmp_path / "out")]) == 2
+    assert capsys.readouterr().err == (
+        "rig-lightning rig: no shipped model in this install; pass --model DIR or a .ckpt\n"
+    )
+
+
+def test_the_shipped_model_is_the_default(monkeypatch, tmp_path):
+    save_model(RigAnything.from_preset("tiny", sampling_steps=2), tmp_path / "shipped")
+    monkeypatch.setattr("rig_lightning.export.shipped_model_dir", lambda: tmp_path / "shipped")
+    (tmp_path / "a.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 2 3\nf 1 2 4\nf 1 3 4\nf 2 3 4\n")
+    args = ["rig", str(tmp_path / "a.obj"), "--out", str(tmp_path / "out"), "--max-joints", "2"]
+    assert entry.main(args) == 0
+    assert (tmp_path / "out" / "a.glb").is_file()
+
+
+def test_the_console_script_prints_no_traceback(tmp_path):
+    result = subprocess.run(
+        [sys.executable, "-m", "rig_lightning", "rig", "x.obj", "--out", str(tmp_path), "--model",
+         str(tmp_path / "none")],
+        capture_output=True, text=True, timeout=120,
+    )
+    assert result.returncode == 2
+    assert result.stderr == f"rig-lightning rig: {tmp_path / 'none'}: no such model folder or checkpoint\n"
