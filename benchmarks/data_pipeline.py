@@ -23,8 +23,7 @@ from webdataset.tariterators import tarfile_samples
 from rig_lightning.data import ExampleConfig, TrainStream, collate, make_example, resolve_urls
 from rig_lightning.io.shards import decode_sample
 from rig_lightning.model import RigAnything
-
-NETWORK_INPUTS = ("points", "normals", "joints", "parents", "num_joints", "skin")
+from rig_lightning.training import NETWORK_INPUTS
 
 
 def dataset_dir(args, scratch: Path) -> Path:
@@ -36,7 +35,6 @@ def dataset_dir(args, scratch: Path) -> Path:
     run_synth(scratch, args.assets, seed=0, shard_size=8, workers=2)
     print(f"synthesised {args.assets} assets in {time.perf_counter() - start:.1f} s")
     return scratch
-
 
 def stage_costs(urls: list[str], config: ExampleConfig, repeats: int = 3) -> None:
     """Milliseconds per sample of decode, example making (with and without posing), collation."""
@@ -59,7 +57,6 @@ def stage_costs(urls: list[str], config: ExampleConfig, repeats: int = 3) -> Non
           f"joints {min(s[1] for s in sizes)}-{max(s[1] for s in sizes)}")
     print("per sample: " + ", ".join(f"{name} {ms:.2f} ms" for name, ms in costs.items()))
 
-
 def stream_rates(urls: list[str], config: ExampleConfig, batch_size: int, batches: int):
     """Samples/s of the full training stream (shards, shuffle, decode, sample, pose, collate) in
     this process, i.e. what one DataLoader worker delivers; one value per call of the generator
@@ -71,7 +68,6 @@ def stream_rates(urls: list[str], config: ExampleConfig, batch_size: int, batche
         start = time.perf_counter()
         count = sum(len(next(iterator)["__key__"]) for _ in range(batches))
         yield count / (time.perf_counter() - start)
-
 
 def training_rates(batch: dict, steps: int):
     """Samples/s through forward + backward + AdamW step of the `small` model, one value per call
@@ -92,7 +88,6 @@ def training_rates(batch: dict, steps: int):
         for _ in range(steps):
             step()
         yield steps * len(batch["points"]) / (time.perf_counter() - start)
-
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])

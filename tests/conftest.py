@@ -55,3 +55,30 @@ def clean_env() -> dict[str, str]:
     env["OMP_NUM_THREADS"] = "1"
     env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(REPO / "tests"), os.environ.get("PYTHONPATH")]))
     return env
+
+
+@pytest.fixture
+def single_thread():
+    """One intra-op thread for the test. Tensors of the tiny preset are small, and on a busy
+    2-core machine two OpenMP threads that wait for each other made tiny-model generation ~50x
+    slower (seconds instead of tenths). Used with `pytestmark = pytest.mark.usefixtures(...)`."""
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
+@pytest.fixture(scope="module")
+def tiny_model_dir(tmp_path_factory) -> Path:
+    """An exported tiny network (random weights, seeded) with 5 sampling steps."""
+    import torch
+
+    from rig_lightning.export import save_model
+    from rig_lightning.model import RigAnything
+
+    torch.manual_seed(0)
+    folder = tmp_path_factory.mktemp("model")
+    save_model(RigAnything.from_preset("tiny", sampling_steps=5), folder)
+    return folder

@@ -11,30 +11,16 @@ import torch
 from rig_lightning.__main__ import main
 from rig_lightning.data import ExampleConfig, collate
 from rig_lightning.data.examples import key_generator, make_example
-from rig_lightning.export import load_model, save_model
+from rig_lightning.export import load_model
 from rig_lightning.io.shards import decode_sample
 from rig_lightning.metrics import functional as F
-from rig_lightning.model import RigAnything, Skeleton
+from rig_lightning.model import Skeleton
 from rig_lightning.rigging import vertex_normals
 
 MAX_JOINTS = 8  # generated joints: keeps the untrained tiny model quick
 
 
-@pytest.fixture(autouse=True)
-def single_thread():
-    """Small tensors: one intra-op thread is faster on a busy 2-core machine (see tests/model)."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
-
-
-@pytest.fixture(scope="module")
-def model_dir(tmp_path_factory):
-    torch.manual_seed(0)
-    folder = tmp_path_factory.mktemp("model")
-    save_model(RigAnything.from_preset("tiny", sampling_steps=5), folder)
-    return folder
+pytestmark = pytest.mark.usefixtures("single_thread")
 
 
 def read_tar(path):
@@ -76,13 +62,13 @@ def expected_metrics(model, shard, seed):
     return {key: np.mean([row[key] for row in rows]) for key in rows[0]}, len(rows)
 
 
-def test_evaluate_equals_the_functional_metrics(model_dir, synthetic_shards, tmp_path):
+def test_evaluate_equals_the_functional_metrics(tiny_model_dir, synthetic_shards, tmp_path):
     out = tmp_path / "eval"
-    code = main(["evaluate", "--model", str(model_dir), "--data", str(synthetic_shards), "--out", str(out),
+    code = main(["evaluate", "--model", str(tiny_model_dir), "--data", str(synthetic_shards), "--out", str(out),
                  "--max-joints", str(MAX_JOINTS), "--batch-size", "16", "--seed", "3", "--gallery", "2"])
     assert code == 0
     report = json.loads((out / "metrics.json").read_text())
-    want, count = expected_metrics(load_model(model_dir), synthetic_shards / "test-000000.tar", seed=3)
+    want, count = expected_metrics(load_model(tiny_model_dir), synthetic_shards / "test-000000.tar", seed=3)
     assert report["num_shapes"] == count == 3 and report["num_invalid"] == 0
     for key, value in want.items():
         assert report[key] == pytest.approx(value, rel=1e-4, abs=1e-6), key
@@ -95,8 +81,8 @@ def test_evaluate_equals_the_functional_metrics(model_dir, synthetic_shards, tmp
     assert (out / "gallery.png").read_bytes()[:4] == b"\x89PNG"
 
 
-def test_missing_data_is_one_clear_line(model_dir, tmp_path, capsys):
-    code = main(["evaluate", "--model", str(model_dir), "--data", str(tmp_path / "nothing"), "--out", str(tmp_path)])
+def test_missing_data_is_one_clear_line(tiny_model_dir, tmp_path, capsys):
+    code = main(["evaluate", "--model", str(tiny_model_dir), "--data", str(tmp_path / "nothing"), "--out", str(tmp_path)])
     assert code == 2
     assert capsys.readouterr().err.strip() == (
         f"rig-lightning evaluate: shard '{tmp_path / 'nothing'}' does not exist"

@@ -18,13 +18,7 @@ from rig_lightning.model import RigAnything, RigAnythingConfig
 from rig_lightning.training import RigLightningModule
 
 
-@pytest.fixture(autouse=True)
-def single_thread():
-    """Small tensors: one intra-op thread is faster on a busy 2-core machine (see tests/model)."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+pytestmark = pytest.mark.usefixtures("single_thread")
 
 
 @pytest.fixture(scope="module")

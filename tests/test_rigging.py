@@ -10,12 +10,12 @@ import trimesh
 
 from rig_lightning.__main__ import main
 from rig_lightning.data import sample_surface
-from rig_lightning.export import load_model, save_model
+from rig_lightning.export import load_model
 from rig_lightning.io.gltf import read_gltf
 from rig_lightning.io.gltf_writer import write_gltf
 from rig_lightning.io.mesh import load_mesh
 from rig_lightning.io.rignet import read_rignet
-from rig_lightning.model import RigAnything, Skeleton
+from rig_lightning.model import Skeleton
 from rig_lightning.rig import Frame, Rig
 from rig_lightning.rigging import (
     SKIN_CHUNK, RigOptions, blend_nearest, find_inputs, generate_skeleton, output_names, skin_mesh,
@@ -23,22 +23,7 @@ from rig_lightning.rigging import (
 )
 
 
-@pytest.fixture(autouse=True)
-def single_thread():
-    """Small tensors: one intra-op thread is faster on a busy 2-core machine (see tests/model)."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
-
-
-@pytest.fixture(scope="module")
-def model_dir(tmp_path_factory):
-    """An exported tiny network (random weights) with 5 sampling steps."""
-    torch.manual_seed(0)
-    folder = tmp_path_factory.mktemp("model")
-    save_model(RigAnything.from_preset("tiny", sampling_steps=5), folder)
-    return folder
+pytestmark = pytest.mark.usefixtures("single_thread")
 
 
 def capsule(path, scale=30.0, offset=(5.0, 100.0, -3.0)):
@@ -50,17 +35,17 @@ def capsule(path, scale=30.0, offset=(5.0, 100.0, -3.0)):
     return path
 
 
-def rig_args(model_dir, out, *inputs, joints=4):
-    return ["rig", *map(str, inputs), "--out", str(out), "--model", str(model_dir),
+def rig_args(tiny_model_dir, out, *inputs, joints=4):
+    return ["rig", *map(str, inputs), "--out", str(out), "--model", str(tiny_model_dir),
             "--max-joints", str(joints), "--min-joints", str(joints), "--samples", "2", "--seed", "7"]
 
 
-def test_the_glb_holds_the_predicted_rig_and_the_input_mesh(model_dir, tmp_path):
+def test_the_glb_holds_the_predicted_rig_and_the_input_mesh(tiny_model_dir, tmp_path):
     path = capsule(tmp_path / "capsule.obj")
-    assert main(rig_args(model_dir, tmp_path / "out", path)) == 0
+    assert main(rig_args(tiny_model_dir, tmp_path / "out", path)) == 0
 
     # the prediction, made here step by step
-    model = load_model(model_dir)
+    model = load_model(tiny_model_dir)
     vertices, faces = load_mesh(path)
     frame = Frame.of(vertices)
     unit = frame.to_unit(vertices)
@@ -93,19 +78,19 @@ def test_the_glb_holds_the_predicted_rig_and_the_input_mesh(model_dir, tmp_path)
     assert open(entry["outputs"]["png"], "rb").read(8) == b"\x89PNG\r\n\x1a\n"
 
 
-def test_a_rigged_glb_is_rigged_afresh_in_its_own_placement(model_dir, tmp_path):
+def test_a_rigged_glb_is_rigged_afresh_in_its_own_placement(tiny_model_dir, tmp_path):
     path = capsule(tmp_path / "capsule.obj", scale=0.02, offset=(0.0, 0.5, 0.0))
     vertices, faces = load_mesh(path)
     weights = np.full((len(vertices), 2), 0.5, np.float32)
     write_gltf(tmp_path / "rigged.glb", vertices, faces, Rig([[0, 0.5, 0], [0, 0.51, 0]], [-1, 0], weights=weights))
-    assert main(rig_args(model_dir, tmp_path / "out", tmp_path / "rigged.glb", joints=3)) == 0
+    assert main(rig_args(tiny_model_dir, tmp_path / "out", tmp_path / "rigged.glb", joints=3)) == 0
     written = read_gltf(tmp_path / "out" / "rigged.glb")
     np.testing.assert_array_equal(written.vertices, vertices)
     assert written.rig.num_joints == 3  # the model's skeleton, not the file's old one
 
 
-def test_skin_vertices_keeps_the_four_largest_weights_in_chunks(model_dir):
-    model = load_model(model_dir)
+def test_skin_vertices_keeps_the_four_largest_weights_in_chunks(tiny_model_dir):
+    model = load_model(tiny_model_dir)
     g = torch.Generator().manual_seed(0)
     points = torch.rand(64, 3, generator=g) - 0.5
     normals = torch.nn.functional.normalize(torch.randn(64, 3, generator=g), dim=-1)
@@ -137,8 +122,8 @@ def test_blend_nearest_is_the_inverse_distance_blend_of_four_anchors():
     np.testing.assert_allclose(got[1], [0, 1, 0, 0, 0], atol=1e-6)  # on an anchor: its weights
 
 
-def test_skin_points_bounds_the_queries_of_a_large_mesh(model_dir):
-    model = load_model(model_dir)
+def test_skin_points_bounds_the_queries_of_a_large_mesh(tiny_model_dir):
+    model = load_model(tiny_model_dir)
     mesh = trimesh.creation.icosphere(subdivisions=3)  # 642 vertices
     vertices, faces = np.asarray(mesh.vertices, np.float32) * 0.5, mesh.faces
     skeleton = Skeleton(torch.tensor([[0, 0, 0], [0, 0.3, 0], [0.2, 0, 0], [0, -0.3, 0], [0, 0, 0.3]]),
@@ -196,12 +181,12 @@ def bad_inputs(folder):
     }
 
 
-def test_bad_inputs_are_reported_and_the_others_rigged(model_dir, tmp_path, capsys):
+def test_bad_inputs_are_reported_and_the_others_rigged(tiny_model_dir, tmp_path, capsys):
     folder = tmp_path / "inputs"
     folder.mkdir()
     reasons = bad_inputs(folder)
     capsule(folder / "good.obj")
-    code = main(rig_args(model_dir, tmp_path / "out", folder, folder / "missing.stl"))
+    code = main(rig_args(tiny_model_dir, tmp_path / "out", folder, folder / "missing.stl"))
     assert code == 0
     entries = {e["name"]: e for e in json.loads((tmp_path / "out" / "summary.json").read_text())["inputs"]}
     assert "error" not in entries["good"] and (tmp_path / "out" / "good.glb").is_file()
@@ -213,16 +198,16 @@ def test_bad_inputs_are_reported_and_the_others_rigged(model_dir, tmp_path, caps
     assert "Traceback" not in err
 
 
-def test_exit_code_is_1_when_nothing_could_be_rigged(model_dir, tmp_path, capsys):
+def test_exit_code_is_1_when_nothing_could_be_rigged(tiny_model_dir, tmp_path, capsys):
     bad_inputs(tmp_path)
-    assert main(rig_args(model_dir, tmp_path / "out", *sorted(tmp_path.glob("*.*")))) == 1
+    assert main(rig_args(tiny_model_dir, tmp_path / "out", *sorted(tmp_path.glob("*.*")))) == 1
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
     assert summary["rigged"] == 0 and summary["failed"] == 5
-    assert main(rig_args(model_dir, tmp_path / "out2", tmp_path / "out2")) == 1  # an empty folder
+    assert main(rig_args(tiny_model_dir, tmp_path / "out2", tmp_path / "out2")) == 1  # an empty folder
     assert "no mesh file found" in capsys.readouterr().err
 
 
-def test_a_mesh_of_many_vertices_is_skinned_in_chunks(model_dir, tmp_path):
+def test_a_mesh_of_many_vertices_is_skinned_in_chunks(tiny_model_dir, tmp_path):
     n = 201  # 2 x 200 x 200 faces, 40,401 vertices: more than one skinning chunk
     assert SKIN_CHUNK < n * n
     x, y = np.meshgrid(np.linspace(0, 2, n), np.linspace(0, 1, n))
@@ -231,16 +216,16 @@ def test_a_mesh_of_many_vertices_is_skinned_in_chunks(model_dir, tmp_path):
     a, b, c, d = (index[:-1, :-1].ravel(), index[:-1, 1:].ravel(), index[1:, :-1].ravel(), index[1:, 1:].ravel())
     faces = np.concatenate([np.stack([a, b, d], 1), np.stack([a, d, c], 1)])
     trimesh.Trimesh(vertices, faces, process=False).export(tmp_path / "sheet.ply")
-    assert main(rig_args(model_dir, tmp_path / "out", tmp_path / "sheet.ply", joints=6)) == 0
+    assert main(rig_args(tiny_model_dir, tmp_path / "out", tmp_path / "sheet.ply", joints=6)) == 0
     written = read_gltf(tmp_path / "out" / "sheet.glb")
     assert len(written.vertices) == n * n and len(written.faces) == len(faces)
     assert written.rig.weights.shape[0] == n * n
 
 
-def test_blender_imports_the_rigged_glb(model_dir, tmp_path):
+def test_blender_imports_the_rigged_glb(tiny_model_dir, tmp_path):
     bpy = pytest.importorskip("bpy")
     path = capsule(tmp_path / "capsule.obj")
-    assert main(rig_args(model_dir, tmp_path / "out", path, joints=4)) == 0
+    assert main(rig_args(tiny_model_dir, tmp_path / "out", path, joints=4)) == 0
     bpy.ops.wm.read_factory_settings(use_empty=True)
     bpy.ops.import_scene.gltf(filepath=str(tmp_path / "out" / "capsule.glb"))
     (armature,) = [o for o in bpy.data.objects if o.type == "ARMATURE"]

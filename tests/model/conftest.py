@@ -16,11 +16,5 @@ def tiny() -> RigAnything:
 
 
 @pytest.fixture(autouse=True)
-def single_thread():
-    """Run the model tests on one intra-op thread. Their tensors are small, and on a busy
-    2-core machine two OpenMP threads that wait for each other made tiny-model generation
-    ~50x slower (seconds instead of tenths)."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+def one_thread(single_thread):
+    """Every model test runs on one intra-op thread (tests/conftest.py says why)."""
