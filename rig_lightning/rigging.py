@@ -32,6 +32,7 @@ import torch
 
 from rig_lightning.data.sampling import face_areas_normals, sample_surface
 from rig_lightning.export import ModelError, load_model, resolve_model_path
+from rig_lightning.io.gltf import unique_names
 from rig_lightning.io.gltf_writer import top_influences, write_gltf
 from rig_lightning.io.mesh import RigFileError, load_mesh
 from rig_lightning.io.rignet import write_rig_info
@@ -230,15 +231,7 @@ def find_inputs(inputs: list[str | Path], out: Path) -> list[Path]:
 
 def output_names(paths: list[Path]) -> list[str]:
     """One output name per input: its file stem, with `-2`, `-3`, ... added to repeats."""
-    names, used = [], set()
-    for path in paths:
-        name, count = path.stem, 1
-        while name in used:
-            count += 1
-            name = f"{path.stem}-{count}"
-        used.add(name)
-        names.append(name)
-    return names
+    return unique_names([path.stem for path in paths], separator="-")
 
 
 def describe_error(path: Path, error: Exception) -> str:

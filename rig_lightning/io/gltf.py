@@ -229,15 +229,16 @@ def _skin_weights(file: _File, attributes, count: int, skin_columns: np.ndarray,
     return weights
 
 
-def _unique_names(names: list[str]) -> list[str]:
-    """The names, repeats made unique with `_2`, `_3`, ... (rig files refer to joints by name)."""
+def unique_names(names: list[str], separator: str = "_") -> list[str]:
+    """The names, repeats made unique with `_2`, `_3`, ... (rig files refer to joints by name;
+    `separator` replaces the underscore, e.g. for file names)."""
     taken: set[str] = set()
     unique = []
     for name in names:
         candidate, n = name, 1
         while candidate in taken:
             n += 1
-            candidate = f"{name}_{n}"
+            candidate = f"{name}{separator}{n}"
         taken.add(candidate)
         unique.append(candidate)
     return unique
@@ -269,7 +270,7 @@ def read_gltf(path: str | Path, *, renormalize_tolerance: float = 0.0) -> Rigged
     new_index = np.full(len(joint_nodes), -1)
     new_index[kept] = np.arange(len(kept))
     parents = np.where(joint_parents[kept] < 0, -1, new_index[joint_parents[kept]])  # kept: parents are kept
-    names = _unique_names([_node_name(nodes, joint_nodes[k]) for k in kept])
+    names = unique_names([_node_name(nodes, joint_nodes[k]) for k in kept])
     if (parents < 0).sum() > 1:
         roots = ", ".join(repr(names[k]) for k in np.flatnonzero(parents < 0))
         raise file.fail(f"several roots: {roots} each carry skin weight")
