@@ -5,6 +5,8 @@
         --every 100 -- --config configs/synthetic_small.yaml --data.train=data/synth ...
     # several runs on one plot (metrics against minutes and against samples seen)
     python benchmarks/learning_curve.py plot results/curves/*.csv --out docs/images/curves.png
+    # one run as a markdown table (every row, or every k-th and the last)
+    python benchmarks/learning_curve.py table results/curves/small.csv [--every-row 2]
 
 `run` builds the trainer exactly as `rig-lightning fit` does (everything after `--` is passed to
 LightningCLI), then trains until `--minutes` of training time have passed; validation runs every
@@ -88,11 +90,33 @@ def run(out: Path, minutes: float, every: int, cli_args: list[str]) -> None:
     cli.trainer.fit(cli.model, datamodule=cli.datamodule)
 
 
+def read_curve(path: Path) -> list[dict[str, float]]:
+    """The rows of a CSV written by `run` (empty cells left out)."""
+    with path.open() as file:
+        return [{k: float(v) for k, v in row.items() if v != ""} for row in csv.DictReader(file)]
+
+
+TABLE_COLUMNS = {"minutes": "{:.1f}", "samples": "{:.0f}", "val/cd_j2j": "{:.3f}",
+                 "val/iou": "{:.3f}", "val/joint_count_error": "{:.1f}",
+                 "val/connectivity_accuracy": "{:.3f}", "val/skin_avg_l1": "{:.3f}",
+                 "val/joint": "{:.3f}"}
+
+
+def table(path: Path, every_row: int) -> None:
+    """Print one run as a markdown table: every `every_row`-th validation and the last."""
+    rows = read_curve(path)
+    shown = [r for i, r in enumerate(rows) if (i + 1) % every_row == 0 or i == len(rows) - 1]
+    print("| " + " | ".join(name.removeprefix("val/") for name in TABLE_COLUMNS) + " |")
+    print("|" + "---|" * len(TABLE_COLUMNS))
+    for row in shown:
+        print("| " + " | ".join(fmt.format(row[name]) if name in row else ""
+                                for name, fmt in TABLE_COLUMNS.items()) + " |")
+    if rows and "val/random_cd_j2j" in rows[-1]:
+        print(f"\nrandom surface points: CD-J2J {rows[-1]['val/random_cd_j2j']:.3f}")
+
+
 def plot(curves: list[Path], out: Path) -> None:
-    runs = {}
-    for path in curves:
-        with path.open() as file:
-            runs[path.stem] = [{k: float(v) for k, v in row.items() if v != ""} for row in csv.DictReader(file)]
+    runs = {path.stem: read_curve(path) for path in curves}
     fig, axes = plt.subplots(2, len(PLOTTED), figsize=(3.2 * len(PLOTTED), 6), squeeze=False)
     for row, x in enumerate(("minutes", "samples")):
         for col, name in enumerate(PLOTTED):
@@ -131,11 +155,16 @@ def main(argv: list[str] | None = None) -> None:
     plot_parser = commands.add_parser("plot", help="draw several curves on one figure")
     plot_parser.add_argument("curves", type=Path, nargs="+")
     plot_parser.add_argument("--out", type=Path, required=True, help="PNG to write")
+    table_parser = commands.add_parser("table", help="print one curve as a markdown table")
+    table_parser.add_argument("curve", type=Path)
+    table_parser.add_argument("--every-row", type=int, default=1, help="show every k-th row")
     args = parser.parse_args(argv)
     if args.command == "run":
         run(args.out, args.minutes, args.every, cli_args)
-    else:
+    elif args.command == "plot":
         plot(args.curves, args.out)
+    else:
+        table(args.curve, args.every_row)
 
 
 if __name__ == "__main__":

@@ -8,6 +8,7 @@ network:
   heads: 16
   mlp_hidden: 4096
   tokenizer_hidden: 512
+  fourier_frequencies: 0
   fuse_hidden: 2048
   pair_hidden: 1024
   joint_head: diffusion
@@ -17,3 +18,4 @@ network:
   diffusion_steps: 1000
   sampling_steps: 50
   diffusion_batch_mul: 4
+  diffusion_target: eps

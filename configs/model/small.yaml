@@ -8,12 +8,15 @@ network:
   heads: 4
   mlp_hidden: 1024
   tokenizer_hidden: 128
+  fourier_frequencies: 0
   fuse_hidden: 512
-  pair_hidden: 256
+  pair_hidden: 64
   joint_head: diffusion
-  head_width: 256
+  head_width: 128
   head_depth: 3
   joint_scale: 4.0
   diffusion_steps: 1000
   sampling_steps: 50
-  diffusion_batch_mul: 8
+  diffusion_batch_mul: 4
+  diffusion_target: v
+lr: 1.0e-3  # the small network trains faster at 1e-3 than at 3e-4 (docs/learning_speed.md)

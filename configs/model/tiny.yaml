@@ -8,6 +8,7 @@ network:
   heads: 2
   mlp_hidden: 128
   tokenizer_hidden: 32
+  fourier_frequencies: 0
   fuse_hidden: 64
   pair_hidden: 64
   joint_head: diffusion
@@ -17,3 +18,4 @@ network:
   diffusion_steps: 1000
   sampling_steps: 50
   diffusion_batch_mul: 4
+  diffusion_target: eps

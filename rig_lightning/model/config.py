@@ -11,7 +11,8 @@ Presets:
   diffusion head; we use width 256 and 3 AdaLN blocks (MAR's head shape, narrower because our
   target is a 3-vector; its block weights then fit a core's L2 cache, which halves the cost of
   the 50 sampling steps per joint on a CPU: benchmarks/generation.py).
-- ``"small"``: a few million parameters that train usefully on 2 CPU cores.
+- ``"small"``: a few million parameters that train usefully on 2 CPU cores; its heads and
+  diffusion settings are the ones docs/learning_speed.md found to learn fastest per CPU minute.
 - ``"tiny"``: for unit tests, runs in milliseconds.
 """
 
@@ -21,6 +22,7 @@ from dataclasses import dataclass, replace
 from typing import Literal
 
 JointHead = Literal["diffusion", "l2"]
+DiffusionTarget = Literal["eps", "v"]
 
 
 @dataclass
@@ -41,6 +43,8 @@ class RigAnythingConfig:
 
     # tokenizers, fusing, connectivity and skinning MLPs
     tokenizer_hidden: int = 512  # point / joint tokenizer: in -> tokenizer_hidden -> width
+    fourier_frequencies: int = 0  # F: xyz -> (xyz, sin/cos(2^k pi xyz), k < F) before the
+    #                               tokenizers (0: raw xyz, as the paper)
     fuse_hidden: int = 2048  # F: 3 * width -> fuse_hidden -> width
     pair_hidden: int = 1024  # C and G: 2 * width -> pair_hidden -> 1
 
@@ -52,12 +56,15 @@ class RigAnythingConfig:
     diffusion_steps: int = 1000  # training steps of the cosine schedule
     sampling_steps: int = 50  # respaced steps used for sampling
     diffusion_batch_mul: int = 4  # noise copies of every target joint per training step
+    diffusion_target: DiffusionTarget = "eps"  # what the head predicts: the noise (MAR) or v
 
     def __post_init__(self) -> None:
         if self.width % self.heads:
             raise ValueError(f"width {self.width} is not divisible by heads {self.heads}")
         if self.joint_head not in ("diffusion", "l2"):
             raise ValueError(f"joint_head must be 'diffusion' or 'l2', got {self.joint_head!r}")
+        if self.diffusion_target not in ("eps", "v"):
+            raise ValueError(f"diffusion_target must be 'eps' or 'v', got {self.diffusion_target!r}")
         if not 1 <= self.sampling_steps <= self.diffusion_steps:
             raise ValueError("need 1 <= sampling_steps <= diffusion_steps")
         if self.max_joints < 1 or self.diffusion_batch_mul < 1:
@@ -82,10 +89,11 @@ PRESETS: dict[str, RigAnythingConfig] = {
         mlp_hidden=1024,
         tokenizer_hidden=128,
         fuse_hidden=512,
-        pair_hidden=256,
-        head_width=256,
+        pair_hidden=64,  # docs/learning_speed.md: 256 learned no faster per sample, cost more
+        head_width=128,  # as good as 256 alone on a fixed conditioning (benchmarks/head_alone.py)
         head_depth=3,
-        diffusion_batch_mul=8,
+        diffusion_batch_mul=4,
+        diffusion_target="v",  # ~2x faster to a given CD-J2J than eps on 2 CPU cores
     ),
     "tiny": RigAnythingConfig(
         num_points=64,

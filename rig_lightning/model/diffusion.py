@@ -1,7 +1,12 @@
 """The next-joint diffusion head (MAR style): a small AdaLN MLP that denoises one 3-D joint.
 
 Schedule: the cosine schedule of improved DDPM over `diffusion_steps` (1000) training steps.
-The network predicts the noise (epsilon). Sampling runs ancestral DDPM steps on `sampling_steps`
+The network predicts the noise (epsilon, as MAR) or the velocity v = sqrt(abar) eps -
+sqrt(1 - abar) x0 (Salimans & Ho, 2022), the `diffusion_target` of the config. In terms of the
+error on x0 the eps loss weighs a timestep by its SNR and the v loss by 1 + SNR: at high noise,
+where the head can only guess x0 from the transformer's context, the eps loss sends the context
+almost no gradient and the v loss behaves like the L2 regression (docs/learning_speed.md).
+Sampling runs ancestral DDPM steps on `sampling_steps`
 (50) evenly respaced timesteps, with the posterior variance of the respaced chain; as in MAR the
 temperature multiplies the standard deviation of the noise added at every step.
 
@@ -66,6 +71,14 @@ class Schedule(nn.Module):
         """x_t = sqrt(alpha_bar_t) x0 + sqrt(1 - alpha_bar_t) noise, for (N, C) x0 and (N,) t."""
         return self.sqrt_abar[t, None] * x0 + self.sqrt_1m_abar[t, None] * noise
 
+    def velocity(self, x0: Tensor, t: Tensor, noise: Tensor) -> Tensor:
+        """v = sqrt(alpha_bar_t) noise - sqrt(1 - alpha_bar_t) x0, the v-prediction target."""
+        return self.sqrt_abar[t, None] * noise - self.sqrt_1m_abar[t, None] * x0
+
+    def eps_from_velocity(self) -> list[tuple[float, float]]:
+        """(sqrt(1 - alpha_bar), sqrt(alpha_bar)) of every respaced step: eps = c_x * x_t + c_v * v."""
+        return list(zip(self.sqrt_1m_abar[self.steps].tolist(), self.sqrt_abar[self.steps].tolist()))
+
     def sample(self, eps_fn, x: Tensor, temperature: float, clip: float,
                generator: torch.Generator | None) -> Tensor:
         """Ancestral sampling on the respaced chain from start noise x (N, C).
@@ -105,9 +118,11 @@ class DiffusionJointHead(nn.Module):
     """
 
     def __init__(self, context_width: int, width: int, depth: int, joint_scale: float,
-                 num_steps: int, num_sampling: int, batch_mul: int):
+                 num_steps: int, num_sampling: int, batch_mul: int, target: str = "eps"):
         super().__init__()
-        self.width, self.depth = width, depth
+        if target not in ("eps", "v"):
+            raise ValueError(f"diffusion target must be 'eps' or 'v', got {target!r}")
+        self.width, self.depth, self.target = width, depth, target
         self.joint_scale, self.batch_mul = joint_scale, batch_mul
         self.schedule = Schedule(num_steps, num_sampling)
         self.time_mlp = nn.Sequential(nn.Linear(width, width), nn.SiLU(), nn.Linear(width, width))
@@ -147,15 +162,16 @@ class DiffusionJointHead(nn.Module):
         return self.out(_modulate(h, mods[-2], mods[-1]))
 
     def loss(self, context: Tensor, joints: Tensor) -> Tensor:
-        """Mean eps-MSE for (N, d) contexts and (N, 3) metric targets, with `batch_mul` noise
-        draws (timestep and noise) per target."""
+        """Mean eps- (or v-) MSE for (N, d) contexts and (N, 3) metric targets, with `batch_mul`
+        noise draws (timestep and noise) per target."""
         cond = self.cond_proj(context).repeat(self.batch_mul, 1)  # (N * m, w)
         x0 = (joints * self.joint_scale).repeat(self.batch_mul, 1)  # (N * m, 3)
         t = torch.randint(0, self.schedule.num_steps, (x0.shape[0],), device=x0.device)
         noise = torch.randn_like(x0)
         x_t = self.schedule.add_noise(x0, t, noise)
-        eps = self.denoise(x_t, self.modulations(self.embed_time(t) + cond))
-        return F.mse_loss(eps.float(), noise.float())
+        predicted = self.denoise(x_t, self.modulations(self.embed_time(t) + cond))
+        target = noise if self.target == "eps" else self.schedule.velocity(x0, t, noise)
+        return F.mse_loss(predicted.float(), target.float())
 
     @torch.no_grad()
     def sample(self, context: Tensor, temperature: float = 1.0,
@@ -173,8 +189,15 @@ class DiffusionJointHead(nn.Module):
         mods = self.modulations(cond[:, None] + time[None])  # (N, S, (3 * depth + 2) * w)
         x = torch.randn(context.shape[0], 3, generator=generator, device=context.device,
                         dtype=context.dtype)
-        x = s.sample(lambda x, i: self.denoise(x, mods[:, i]), x, temperature,
-                     clip=self.joint_scale, generator=generator)
+        if self.target == "eps":
+            def eps_fn(x, i):
+                return self.denoise(x, mods[:, i])
+        else:
+            coefs = s.eps_from_velocity()
+
+            def eps_fn(x, i):
+                return torch.add(coefs[i][0] * x, self.denoise(x, mods[:, i]), alpha=coefs[i][1])
+        x = s.sample(eps_fn, x, temperature, clip=self.joint_scale, generator=generator)
         return x / self.joint_scale
 
 

@@ -11,10 +11,12 @@ Sequence and indexing (0-based joints k = 0..K-1 in BFS order, joint 0 is the ro
 - The output at T_i (= Z_{i+1}) is also joint i's skeleton feature ("key"): the candidates for
   joint k's parent are the keys of joints i < k, and the skinning module G scores every shape
   feature against every key.
-- End of skeleton: after the last joint, step K is supervised too. Its joint target is the origin
-  of the model frame (the zero padding of `joints`) and its connectivity target is "self", the
-  extra candidate whose key is the learned `stop_key`: a joint whose parent is itself ends the
-  sequence. The root (step 0) makes no connectivity choice.
+- End of skeleton: after the last joint, step K is supervised too. Its joint target is
+  `END_JOINT`, a point outside the box of every shape, and its connectivity target is "self",
+  the extra candidate whose key is the learned `stop_key`: a joint whose parent is itself ends
+  the sequence. The root (step 0) makes no connectivity choice. (An end target at the origin,
+  the box centre, collides with real joints: 73% of synthetic shapes have a joint within 0.1 of
+  it, and the generated skeletons stopped early; docs/learning_speed.md.)
 
 Inputs are in the model input frame = the metric frame (docs/contracts.md): the shape's bounding
 box is centred at the origin with longest side 1. Outputs (joints) are in the same frame.
@@ -35,6 +37,7 @@ from .layers import mlp
 from .tokenizers import ShapeTokenizer, SkeletonTokenizer
 from .transformer import Transformer, hybrid_mask
 
+END_JOINT = (0.75, 0.75, 0.75)  # joint target of the end step; shapes lie in [-0.5, 0.5]^3
 _MASKED = -1e4  # logit of a masked candidate: softmax gives it exactly 0 in float32
 _QUERY_CHUNK = 4096  # query tokens per transformer pass in `skinning` (bounds memory)
 _PAIR_BUDGET = 1 << 25  # elements of the (B, Q, K, hidden) tensor of one skinning chunk
@@ -46,14 +49,16 @@ class RigAnything(nn.Module):
     def __init__(self, config: RigAnythingConfig):
         super().__init__()
         self.config = c = config
-        self.shape_tokenizer = ShapeTokenizer(c.width, c.tokenizer_hidden, c.use_normals)
-        self.skeleton_tokenizer = SkeletonTokenizer(c.width, c.tokenizer_hidden, c.max_joints)
+        self.shape_tokenizer = ShapeTokenizer(c.width, c.tokenizer_hidden, c.use_normals,
+                                              c.fourier_frequencies)
+        self.skeleton_tokenizer = SkeletonTokenizer(c.width, c.tokenizer_hidden, c.max_joints,
+                                                    c.fourier_frequencies)
         self.bos = nn.Parameter(torch.zeros(c.width))
         self.transformer = Transformer(c.width, c.depth, c.heads, c.mlp_hidden)
         if c.joint_head == "diffusion":
             self.joint_head = DiffusionJointHead(
                 c.width, c.head_width, c.head_depth, c.joint_scale,
-                c.diffusion_steps, c.sampling_steps, c.diffusion_batch_mul,
+                c.diffusion_steps, c.sampling_steps, c.diffusion_batch_mul, c.diffusion_target,
             )
         else:
             self.joint_head = L2JointHead(c.width, c.head_width, c.head_depth, c.joint_scale)
@@ -133,8 +138,9 @@ class RigAnything(nn.Module):
         count = num_joints[:, None]
         has_target = steps <= count  # (B, kmax+1): K real joints and the end step
         real = steps < count
-        # joint k for k < K; the end step's target is the origin
-        target = torch.where(real[..., None], F.pad(joints, (0, 0, 0, 1)), 0.0)
+        # joint k for k < K; the end step's target is END_JOINT
+        end = joints.new_tensor(END_JOINT)
+        target = torch.where(real[..., None], F.pad(joints, (0, 0, 0, 1)), end)
         joint_loss = self.joint_head.loss(out[has_target], target[has_target])
 
         # connectivity: candidates i < k, plus "self" (column kmax) always

@@ -66,6 +66,36 @@ def test_sampler_with_the_exact_denoiser_of_a_gaussian():
     assert cold.std(0).mean().item() < 0.5 * sigma
 
 
+def test_velocity_target_and_its_sampler_agree_with_eps():
+    """v = sqrt(abar) eps - sqrt(1 - abar) x0 gives back x0 and eps from x_t; sampling with the
+    exact v-denoiser of a Gaussian, converted by `eps_from_velocity`, draws what the exact
+    eps-denoiser draws with the same random numbers."""
+    s = Schedule(1000, 50)
+    x0, noise, t = torch.randn(5, 3), torch.randn(5, 3), torch.tensor([0, 10, 499, 900, 999])
+    a, b = s.sqrt_abar[t, None], s.sqrt_1m_abar[t, None]
+    x_t, v = s.add_noise(x0, t, noise), s.velocity(x0, t, noise)
+    torch.testing.assert_close(a * x_t - b * v, x0, atol=1e-5, rtol=0)
+    torch.testing.assert_close(b * x_t + a * v, noise, atol=1e-5, rtol=0)
+
+    mu, sigma = torch.tensor([0.5, -1.0, 0.0]), 0.6
+    abar = cosine_alphas_cumprod(1000).float()
+
+    def eps(x, i):
+        a = abar[s.steps[i]]
+        return (1 - a).sqrt() * (x - a.sqrt() * mu) / (a * sigma**2 + 1 - a)
+
+    def velocity(x, i):  # (eps - sqrt(1 - abar) x) / sqrt(abar), from x0 = (x - b eps) / a
+        a = abar[s.steps[i]]
+        return (eps(x, i) - (1 - a).sqrt() * x) / a.sqrt()
+
+    coefs = s.eps_from_velocity()
+    start = torch.randn(2000, 3, generator=torch.Generator().manual_seed(0))
+    from_eps = s.sample(eps, start, 1.0, clip=10.0, generator=torch.Generator().manual_seed(1))
+    from_v = s.sample(lambda x, i: coefs[i][0] * x + coefs[i][1] * velocity(x, i), start, 1.0,
+                      clip=10.0, generator=torch.Generator().manual_seed(1))
+    torch.testing.assert_close(from_v, from_eps, atol=1e-3, rtol=0)
+
+
 def test_head_predicts_zero_at_init_and_keeps_it_after_reinit():
     torch.manual_seed(0)
     model = RigAnything.from_preset("tiny")

@@ -79,12 +79,15 @@ def test_best_of_samples_is_the_highest_score(tiny):
             assert_valid(skeleton, 1, 8)
 
 
-def test_l2_head_and_no_normals_ablations_generate():
+@pytest.mark.parametrize("overrides", [{"joint_head": "l2"}, {"diffusion_target": "v"}])
+def test_l2_head_v_target_and_no_normals_generate(overrides):
     torch.manual_seed(0)
-    model = RigAnything.from_preset("tiny", joint_head="l2", use_normals=False).eval()
+    model = RigAnything.from_preset("tiny", use_normals=False, **overrides).eval()
     batch = random_batch(32, 4, [1] * 2, seed=6)
-    a = model.generate(batch["points"], None, max_joints=6, min_joints=6)
-    b = model.generate(batch["points"], None, max_joints=6, min_joints=6, use_kv_cache=False)
+    a = model.generate(batch["points"], None, max_joints=6, min_joints=6,
+                       generator=torch.Generator().manual_seed(0))
+    b = model.generate(batch["points"], None, max_joints=6, min_joints=6, use_kv_cache=False,
+                       generator=torch.Generator().manual_seed(0))
     for x, y in zip(a, b):
         assert_valid(x, 6, 6)
         assert torch.equal(x.parents, y.parents)

@@ -3,12 +3,16 @@
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import asdict
 
 import pytest
 import torch
+import torch.nn.functional as F
 
 from rig_lightning.model import PRESETS, RigAnything, RigAnythingConfig
+from rig_lightning.model.rig_anything import END_JOINT
+from rig_lightning.model.tokenizers import FourierFeatures
 
 from .model_helpers import random_batch
 
@@ -44,7 +48,9 @@ def test_config_round_trips_through_json_and_rebuilds_the_network(tiny):
     assert all(torch.equal(a[k], b[k]) for k in a)
 
 
-@pytest.mark.parametrize("overrides", [{}, {"joint_head": "l2"}, {"use_normals": False}])
+@pytest.mark.parametrize("overrides", [{}, {"joint_head": "l2"}, {"use_normals": False},
+                                       {"fourier_frequencies": 0}, {"fourier_frequencies": 3},
+                                       {"diffusion_target": "v"}])
 def test_forward_gives_the_losses_and_trains_every_parameter(overrides):
     torch.manual_seed(0)
     model = RigAnything.from_preset("tiny", **overrides)
@@ -101,3 +107,26 @@ def test_connectivity_loss_is_the_bce_of_the_paper():
     step1 = bce(logits[1, [0, 2]], 0)  # candidates: joint 0, self; parent is joint 0
     step2 = bce(logits[2], 2)  # candidates: joints 0, 1, self; end of skeleton
     torch.testing.assert_close(losses["connect"], (step1 + step2) / 2, atol=1e-5, rtol=0)
+
+
+def test_fourier_features_by_hand():
+    xyz = torch.tensor([[0.25, 0.0, -0.5]])
+    features = FourierFeatures(2)(xyz)
+    # (x, y, z), then sin of (x pi, x 2pi, y pi, y 2pi, z pi, z 2pi), then cos of the same
+    angles = [math.pi / 4, math.pi / 2, 0.0, 0.0, -math.pi / 2, -math.pi]
+    expected = [0.25, 0.0, -0.5] + [math.sin(a) for a in angles] + [math.cos(a) for a in angles]
+    torch.testing.assert_close(features, torch.tensor([expected]))
+    assert torch.equal(FourierFeatures(0)(xyz), xyz)
+
+
+def test_end_step_joint_target_lies_outside_every_shape():
+    torch.manual_seed(0)
+    model = RigAnything.from_preset("tiny", joint_head="l2")
+    batch = random_batch(32, 6, [3], seed=2)
+    _, contexts = model.encode(batch["points"], batch["normals"], batch["joints"][:, :3],
+                               batch["parents"][:, :3])  # (1, 4, d): 3 joints + the end step
+    target = torch.cat([batch["joints"][0, :3], torch.tensor([END_JOINT])])
+    head = model.joint_head
+    expected = F.mse_loss(head.mlp(contexts[0]), target * head.joint_scale)
+    torch.testing.assert_close(model(**batch)["joint"], expected)
+    assert min(abs(c) for c in END_JOINT) > 0.5  # outside [-0.5, 0.5]^3 on every axis
