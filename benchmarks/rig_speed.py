@@ -1,7 +1,7 @@
 """Speed of `rig-lightning rig` on one mesh, end to end after start-up, split by stage.
 
     python benchmarks/rig_speed.py [--preset small] [--vertices 20000] [--joints 30]
-                                   [--samples 4] [--skin-points 0] [--repeats 3] [--threads N]
+                                   [--samples 4] [--skin-points 2048] [--repeats 3] [--threads N]
 
 The mesh is a UV sphere stretched into an ellipsoid with about `--vertices` vertices, written as
 an OBJ. The network has random weights (the diffusion head's zero-initialised layers replaced by

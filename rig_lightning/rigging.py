@@ -8,11 +8,12 @@ For each input mesh:
    generate `samples` candidate skeletons; keep the one with the highest score, the mean
    log-probability the model gives its connectivity choices (each joint's parent and the stop),
    so the most self-consistent tree wins, whatever its joint count;
-3. predict skin weights for every mesh vertex, each a query of the network (with its vertex
-   normal), in chunks of `SKIN_CHUNK` vertices so memory stays bounded for meshes of millions of
-   faces; with `skin_points` N, a mesh of more vertices is queried at N surface samples instead
-   and every vertex blends its nearest samples (time bounded too). Each vertex keeps its 4
-   largest weights, renormalised (what glTF's JOINTS_0/WEIGHTS_0 hold);
+3. predict skin weights for every mesh vertex: a mesh of at most `skin_points` (2048) vertices
+   has each vertex as a query of the network (with its vertex normal); a larger one is queried
+   at `skin_points` surface samples and every vertex blends its nearest samples, so the time no
+   longer grows with the vertex count (`skin_points` 0: every vertex a query, in chunks of
+   `SKIN_CHUNK` so memory stays bounded for meshes of millions of faces). Each vertex keeps its
+   4 largest weights, renormalised (what glTF's JOINTS_0/WEIGHTS_0 hold);
 4. write `<name>.glb` (the input mesh in its own units and placement, with an armature and skin),
    `<name>_rig.txt` (RigNet rig_info, vertex ids in the input's vertex order) and `<name>.png`
    (a preview), and record the input in `summary.json`.
@@ -58,7 +59,7 @@ class RigOptions:
     max_joints: int = 64
     min_joints: int = 0
     points: int | None = None  # None: the model's config.num_points
-    skin_points: int = 0  # 0: every vertex through the network; else see `skin_mesh`
+    skin_points: int = 2048  # 0: every vertex through the network; else see `skin_mesh`
 
 
 # ---------------------------------------------------------------------------------------------
@@ -251,7 +252,7 @@ def describe_error(path: Path, error: Exception) -> str:
 
 def rig(inputs: list[str], out: Path, model: str | None = None, samples: int = 4, seed: int = 0,
         temperature: float = 1.0, max_joints: int = 64, min_joints: int = 0,
-        points: int | None = None, skin_points: int = 0) -> int:
+        points: int | None = None, skin_points: int = 2048) -> int:
     """Rig meshes: for each INPUT write OUT/<name>.glb, OUT/<name>_rig.txt, OUT/<name>.png, and
     one OUT/summary.json for the run.
 
@@ -266,9 +267,10 @@ def rig(inputs: list[str], out: Path, model: str | None = None, samples: int = 4
         max_joints: most joints per skeleton (capped at the model's limit).
         min_joints: fewest joints per skeleton (the stop is not allowed before).
         points: surface samples fed to the network; default: the model's num_points.
-        skin_points: 0: every vertex's weights come from the network. N: a mesh of more than N
-            vertices gets them for N surface samples, and each vertex blends its 4 nearest
-            samples (bounded time for large meshes).
+        skin_points: N: a mesh of more than N vertices gets weights from the network at N
+            surface samples, and each vertex blends its 4 nearest samples (the time no longer
+            grows with the vertex count); smaller meshes, and every mesh with 0, have each
+            vertex queried.
 
     Returns the exit code: 0 when at least one mesh was rigged, 1 when none was.
     """

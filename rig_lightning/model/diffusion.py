@@ -108,13 +108,13 @@ def timestep_embedding(t: Tensor, dim: int, max_period: float = 10000.0) -> Tens
 
 
 class DiffusionJointHead(nn.Module):
-    """epsilon_theta(j_t | t, Z): AdaLN residual MLP conditioned on time embedding + context.
+    """eps_theta(j_t | t, Z) or v_theta: AdaLN residual MLP conditioned on time embedding + context.
 
     c = TimeMLP(sinusoid(t)) + Linear(Z); each residual block is
     h + gate * MLP(LN(h) * (1 + scale) + shift) with (shift, scale, gate) from Linear(SiLU(c)),
     and the output layer is Linear(LN(h) * (1 + scale) + shift) (MLP: Linear, SiLU, Linear). All modulations come from one
     linear layer (`modulation`) since they share their input. `modulation` and `out` start at
-    zero (AdaLN-Zero), so the head predicts eps = 0 at init; `RigAnything._init_weights` keeps it.
+    zero (AdaLN-Zero), so the head predicts 0 (eps or v) at init; `RigAnything._init_weights` keeps it.
     """
 
     def __init__(self, context_width: int, width: int, depth: int, joint_scale: float,
