@@ -25,8 +25,6 @@ import time
 
 import torch
 
-from rig_lightning.model.diffusion import DiffusionJointHead
-from rig_lightning.model.heads import L2JointHead
 from rig_lightning.model.rig_anything import RigAnything
 
 CONTEXT_WIDTH = 256

@@ -95,7 +95,7 @@ def test_connectivity_loss_is_the_bce_of_the_paper():
     with torch.no_grad():
         _, out = model.encode(batch["points"], batch["normals"], batch["joints"][:, :2],
                               batch["parents"][:, :2])
-        target = torch.cat([batch["joints"][:, :2], torch.zeros(1, 1, 3)], 1)
+        target = torch.cat([batch["joints"][:, :2], torch.tensor([[END_JOINT]])], 1)
         fused = model.fused(out, target, torch.arange(3))
         logits = model.connect_logits(fused, out[:, 1:])[0]  # (3 steps, 3 candidates)
 
