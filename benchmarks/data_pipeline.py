@@ -36,6 +36,7 @@ def dataset_dir(args, scratch: Path) -> Path:
     print(f"synthesised {args.assets} assets in {time.perf_counter() - start:.1f} s")
     return scratch
 
+
 def stage_costs(urls: list[str], config: ExampleConfig, repeats: int = 3) -> None:
     """Milliseconds per sample of decode, example making (with and without posing), collation."""
     raw = list(tarfile_samples({"url": url} for url in urls))
@@ -57,6 +58,7 @@ def stage_costs(urls: list[str], config: ExampleConfig, repeats: int = 3) -> Non
           f"joints {min(s[1] for s in sizes)}-{max(s[1] for s in sizes)}")
     print("per sample: " + ", ".join(f"{name} {ms:.2f} ms" for name, ms in costs.items()))
 
+
 def stream_rates(urls: list[str], config: ExampleConfig, batch_size: int, batches: int):
     """Samples/s of the full training stream (shards, shuffle, decode, sample, pose, collate) in
     this process, i.e. what one DataLoader worker delivers; one value per call of the generator
@@ -68,6 +70,7 @@ def stream_rates(urls: list[str], config: ExampleConfig, batch_size: int, batche
         start = time.perf_counter()
         count = sum(len(next(iterator)["__key__"]) for _ in range(batches))
         yield count / (time.perf_counter() - start)
+
 
 def training_rates(batch: dict, steps: int):
     """Samples/s through forward + backward + AdamW step of the `small` model, one value per call
@@ -88,6 +91,7 @@ def training_rates(batch: dict, steps: int):
         for _ in range(steps):
             step()
         yield steps * len(batch["points"]) / (time.perf_counter() - start)
+
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
