@@ -6,8 +6,8 @@ distribution of joints when the context is already perfect.
 Set-up: 64 fixed random contexts (N(0, 1) vectors of the `small` width, 256); context c has
 1 to 3 "sibling" modes, points drawn uniformly in [-0.4, 0.4]^3 (metric frame). A training step
 takes 256 (context, mode) pairs, each pair's mode chosen at random, and runs the head's own
-loss (`DiffusionJointHead.loss` with its noise copies, or the L2 head's MSE) and AdamW. Every `--every` steps it samples 8 joints per context
-(50 sampling steps, temperature 1) and prints:
+loss (`DiffusionJointHead.loss` with its noise copies, or the L2 head's MSE) and AdamW. Every
+`--every` steps it samples 8 joints per context (50 sampling steps, temperature 1) and prints:
 - error: mean distance of a sample to the nearest mode of its context (metric units; the
   targets of issue 9 are CD-J2J <= 0.05 in the same frame),
 - coverage: the share of modes with a sample within 0.05.
@@ -34,7 +34,7 @@ SAMPLES_PER_CONTEXT = 8
 HIT_RADIUS = 0.05
 
 VARIANTS = {  # name: (head kind, head width, joint_scale, noise copies, lr, diffusion target)
-    "diffusion (old small: w256, scale 4, x8, lr 1e-3, eps)": ("diffusion", 256, 4.0, 8, 1e-3, "eps"),
+    "old small (w256, scale 4, x8, lr 1e-3, eps)": ("diffusion", 256, 4.0, 8, 1e-3, "eps"),
     "scale 1": ("diffusion", 256, 1.0, 8, 1e-3, "eps"),
     "x1 noise copy": ("diffusion", 256, 4.0, 1, 1e-3, "eps"),
     "x4 noise copies": ("diffusion", 256, 4.0, 4, 1e-3, "eps"),

@@ -64,7 +64,8 @@ class RigAnythingConfig:
         if self.joint_head not in ("diffusion", "l2"):
             raise ValueError(f"joint_head must be 'diffusion' or 'l2', got {self.joint_head!r}")
         if self.diffusion_target not in ("eps", "v"):
-            raise ValueError(f"diffusion_target must be 'eps' or 'v', got {self.diffusion_target!r}")
+            raise ValueError("diffusion_target must be 'eps' or 'v', "
+                             f"got {self.diffusion_target!r}")
         if not 1 <= self.sampling_steps <= self.diffusion_steps:
             raise ValueError("need 1 <= sampling_steps <= diffusion_steps")
         if self.max_joints < 1 or self.diffusion_batch_mul < 1:
@@ -93,7 +94,7 @@ PRESETS: dict[str, RigAnythingConfig] = {
         head_width=128,  # as good as 256 alone on a fixed conditioning (benchmarks/head_alone.py)
         head_depth=3,
         diffusion_batch_mul=4,
-        diffusion_target="v",  # ~2x faster to a given CD-J2J than eps on 2 CPU cores
+        diffusion_target="v",  # half the minutes of eps to a given CD-J2J early in training
     ),
     "tiny": RigAnythingConfig(
         num_points=64,

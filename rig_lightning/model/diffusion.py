@@ -76,8 +76,10 @@ class Schedule(nn.Module):
         return self.sqrt_abar[t, None] * noise - self.sqrt_1m_abar[t, None] * x0
 
     def eps_from_velocity(self) -> list[tuple[float, float]]:
-        """(sqrt(1 - alpha_bar), sqrt(alpha_bar)) of every respaced step: eps = c_x * x_t + c_v * v."""
-        return list(zip(self.sqrt_1m_abar[self.steps].tolist(), self.sqrt_abar[self.steps].tolist()))
+        """(sqrt(1 - alpha_bar), sqrt(alpha_bar)) of every respaced step, the coefficients of
+        eps = c_x * x_t + c_v * v."""
+        steps = self.steps
+        return list(zip(self.sqrt_1m_abar[steps].tolist(), self.sqrt_abar[steps].tolist()))
 
     def sample(self, eps_fn, x: Tensor, temperature: float, clip: float,
                generator: torch.Generator | None) -> Tensor:
@@ -108,20 +110,20 @@ def timestep_embedding(t: Tensor, dim: int, max_period: float = 10000.0) -> Tens
 
 
 class DiffusionJointHead(nn.Module):
-    """eps_theta(j_t | t, Z) or v_theta: AdaLN residual MLP conditioned on time embedding + context.
+    """eps_theta(j_t | t, Z) or v_theta: AdaLN residual MLP conditioned on time and context.
 
     c = TimeMLP(sinusoid(t)) + Linear(Z); each residual block is
     h + gate * MLP(LN(h) * (1 + scale) + shift) with (shift, scale, gate) from Linear(SiLU(c)),
     and the output layer is Linear(LN(h) * (1 + scale) + shift) (MLP: Linear, SiLU, Linear). All modulations come from one
     linear layer (`modulation`) since they share their input. `modulation` and `out` start at
-    zero (AdaLN-Zero), so the head predicts 0 (eps or v) at init; `RigAnything._init_weights` keeps it.
+    zero (AdaLN-Zero), so the head predicts 0 (eps or v) at init; `RigAnything._init_weights`
+    keeps it.
     """
 
     def __init__(self, context_width: int, width: int, depth: int, joint_scale: float,
                  num_steps: int, num_sampling: int, batch_mul: int, target: str = "eps"):
+        # target: "eps" or "v" (RigAnythingConfig checks it)
         super().__init__()
-        if target not in ("eps", "v"):
-            raise ValueError(f"diffusion target must be 'eps' or 'v', got {target!r}")
         self.width, self.depth, self.target = width, depth, target
         self.joint_scale, self.batch_mul = joint_scale, batch_mul
         self.schedule = Schedule(num_steps, num_sampling)

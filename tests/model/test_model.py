@@ -31,6 +31,8 @@ def test_presets_and_overrides():
         RigAnythingConfig.from_preset("tiny", heads=3)
     with pytest.raises(ValueError):
         RigAnythingConfig.from_preset("tiny", joint_head="mse")
+    with pytest.raises(ValueError, match="diffusion_target"):
+        RigAnythingConfig.from_preset("tiny", diffusion_target="x0")
 
 
 def test_config_round_trips_through_json_and_rebuilds_the_network(tiny):
