@@ -1,12 +1,15 @@
 """Speed of `rig-lightning rig` on one mesh, end to end after start-up, split by stage.
 
-    python benchmarks/rig_speed.py [--preset small] [--vertices 20000] [--joints 30]
-                                   [--samples 4] [--skin-points 2048] [--repeats 3] [--threads N]
+    python benchmarks/rig_speed.py [--model shipped|DIR|X.ckpt] [--preset small] [--vertices 20000]
+                                   [--joints 30] [--samples 4] [--skin-points 2048] [--repeats 3]
+                                   [--threads N]
 
 The mesh is a UV sphere stretched into an ellipsoid with about `--vertices` vertices, written as
-an OBJ. The network has random weights (the diffusion head's zero-initialised layers replaced by
-small random ones, so every sampling step does real work) and `--joints` joints are forced with
-min_joints = max_joints, as a trained model would stop at a realistic count. One warm-up run
+an OBJ. Without `--model` the network is `--preset` with random weights (the diffusion head's
+zero-initialised layers replaced by small random ones, so every sampling step does real work)
+and `--joints` joints (default 30) are forced with min_joints = max_joints, as a trained model
+would stop at a realistic count. With `--model` (`shipped`: the model in the package) the
+trained model stops where it decides to, unless `--joints` forces a count. One warm-up run
 (imports, first allocations) is not counted; each stage's time is the best of `--repeats` runs.
 Stages (as `rigging.rig_file` records them): load (read the file, model frame), generate
 (surface sampling and best-of-`samples` generation), skin (vertex normals and weights of every
@@ -25,8 +28,9 @@ from pathlib import Path
 import numpy as np
 import torch
 import trimesh
+from harness import working_model
 
-from rig_lightning.model import RigAnything
+from rig_lightning.export import load_model, resolve_model_path
 from rig_lightning.rigging import RigOptions, rig_file
 
 STAGES = ("load", "generate", "skin", "write")
@@ -44,9 +48,10 @@ def ellipsoid_obj(path: Path, vertices: int) -> tuple[int, int]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--model", default=None, help="shipped, a model folder or a .ckpt (default: random)")
     parser.add_argument("--preset", default="small")
     parser.add_argument("--vertices", type=int, default=20000)
-    parser.add_argument("--joints", type=int, default=30)
+    parser.add_argument("--joints", type=int, default=None, help="joints forced (default: 30 if random)")
     parser.add_argument("--samples", type=int, default=RigOptions.samples)
     parser.add_argument("--skin-points", type=int, default=RigOptions.skin_points)
     parser.add_argument("--repeats", type=int, default=3)
@@ -54,28 +59,33 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
 
-    torch.manual_seed(0)
-    model = RigAnything.from_preset(args.preset).eval()
-    for layer in getattr(model.joint_head, "zero_init_layers", list)():
-        torch.nn.init.normal_(layer.weight, std=0.02)
-    options = RigOptions(samples=args.samples, max_joints=args.joints, min_joints=args.joints,
-                         skin_points=args.skin_points)
+    if args.model is None:
+        model, described = working_model(args.preset).eval(), f"preset {args.preset} (random weights)"
+        args.joints = args.joints or 30
+    else:
+        path = resolve_model_path(None if args.model == "shipped" else args.model)
+        model, described = load_model(path), f"trained model {path}"
+    limits = {} if args.joints is None else {"max_joints": args.joints, "min_joints": args.joints}
+    options = RigOptions(samples=args.samples, skin_points=args.skin_points, **limits)
     with tempfile.TemporaryDirectory() as folder, torch.inference_mode():
         mesh = Path(folder) / "ellipsoid.obj"
         num_vertices, num_faces = ellipsoid_obj(mesh, args.vertices)
         rig_file(model, mesh, Path(folder), "warmup", options)
-        runs, cpu = [], []
+        runs, cpu, joints = [], [], set()
         for _ in range(args.repeats):
             start = time.process_time()
-            runs.append(rig_file(model, mesh, Path(folder), "mesh", options)["stage_seconds"])
+            entry = rig_file(model, mesh, Path(folder), "mesh", options)
             cpu.append(time.process_time() - start)
+            runs.append(entry["stage_seconds"])
+            joints.add(entry["joints"])
     best = {stage: min(run[stage] for run in runs) for stage in STAGES}
     total = sum(best.values())
 
     print(f"machine: {platform.processor() or platform.machine()}, {torch.get_num_threads()} threads, "
           f"torch {torch.__version__}")
-    print(f"preset {args.preset} (random weights), {num_vertices} vertices, {num_faces} faces, "
-          f"{args.joints} joints forced, best of {args.samples} samples, "
+    forced = "forced" if args.joints else "generated"
+    print(f"{described}, {num_vertices} vertices, {num_faces} faces, "
+          f"{'/'.join(map(str, sorted(joints)))} joints {forced}, best of {args.samples} samples, "
           f"{f'{args.skin_points} skin points' if args.skin_points else 'every vertex skinned by the network'}, "
           f"best of {args.repeats} runs")
     print(f"| {'stage':<10} | {'seconds':>8} | {'share':>6} |")

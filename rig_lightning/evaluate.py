@@ -26,6 +26,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import torch
+from torchmetrics import MeanMetric
 
 from rig_lightning.data import DataError, EvalStream, ExampleConfig, resolve_datasets
 from rig_lightning.export import load_model, resolve_model_path
@@ -44,6 +45,8 @@ DEFINITIONS = {
     "cd_j2b": "chamfer distance joint to bone",
     "cd_b2b": "chamfer distance bone to bone",
     "edit_distance": "tree edit distance, generated vs GT skeleton",
+    "predicted_joints": "generated joints per shape (all shapes)",
+    "joint_count_error": "|generated joints - GT joints| per shape (all shapes): does it stop right?",
     "connectivity_accuracy": "GT joints: shared edges / predicted edges (Class. Acc.)",
     "connectivity_cd_b2b": "GT joints: CD-B2B with the predicted parents",
     "connectivity_edit_distance": "GT joints: tree edit distance (RigNet's ED)",
@@ -75,6 +78,7 @@ class Evaluation:
         self.skeleton = SkeletonMetrics()
         self.connectivity = ConnectivityMetrics()
         self.skinning = SkinningMetrics(rel_threshold=options.skin_threshold)
+        self.predicted_joints, self.joint_count_error = MeanMetric(), MeanMetric()
         self.shown: list[tuple] = []  # (key, points, predicted, GT joints, GT parents) for the gallery
 
     @torch.no_grad()
@@ -87,6 +91,9 @@ class Evaluation:
             temperature=options.temperature, num_samples=options.samples, generator=generator,
         )
         gt_joints, gt_parents, tolerance = zip(*(unpad(batch, i) for i in range(len(points))))
+        for skeleton, joints in zip(predicted, gt_joints):
+            self.predicted_joints.update(len(skeleton.joints))
+            self.joint_count_error.update(abs(len(skeleton.joints) - len(joints)))
         self.skeleton.update([s.joints for s in predicted], [s.parents for s in predicted],
                              gt_joints, gt_parents, tolerance)
         self.connectivity.update(model.predict_parents(points, normals, list(gt_joints)), gt_joints, gt_parents)
@@ -102,6 +109,8 @@ class Evaluation:
     def compute(self) -> dict[str, float]:
         """Averages of every group; `num_shapes` is all shapes seen (the skeleton group's)."""
         values = {**self.skeleton.compute()}
+        for name in ("predicted_joints", "joint_count_error"):
+            values[name] = float(getattr(self, name).compute())
         for group in (self.connectivity, self.skinning):
             values |= {k: v for k, v in group.compute().items() if k != "num_shapes"}
         return values

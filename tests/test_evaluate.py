@@ -53,6 +53,8 @@ def expected_metrics(model, shard, seed):
                                         query_normals=[torch.from_numpy(vertex_normals(vertices, asset.faces))])
             gj, gp = example.joints, example.parents
             row = F.skeleton_scores(predicted[i].joints, predicted[i].parents, gj, gp, example.feature_size)
+            row["predicted_joints"] = len(predicted[i].joints)
+            row["joint_count_error"] = abs(len(predicted[i].joints) - len(gj))
             row["connectivity_accuracy"] = F.connectivity_accuracy(parents[i], gp)
             row["connectivity_cd_b2b"] = F.cd_b2b(gj, parents[i], gj, gp)
             row["connectivity_edit_distance"] = F.tree_edit_distance(parents[i], gp)
