@@ -7,6 +7,8 @@
   synthetic data it is a strong baseline: what it misses are the GT's smooth blends.
 - Skinning, Blender's automatic weights (bone heat): not measured yet (it needs `bpy`, which this
   machine cannot install); the report says so instead of giving a number.
+- Joints, random surface points: as many input points as the shape has GT joints, drawn at
+  random, the "learned nothing" level of the joint metrics (training logs it as random_cd_j2j).
 - Connectivity, minimum spanning tree: the tree over the GT joints of least total bone length,
   rooted at the GT root, a rule that needs no learning.
 
@@ -25,6 +27,7 @@ from scipy.spatial.distance import cdist
 from data_tools.synth.skinning import bone_distances
 from rig_lightning.data import EvalStream, ExampleConfig, resolve_datasets
 from rig_lightning.metrics import ConnectivityMetrics, SkinningMetrics
+from rig_lightning.metrics import functional as F
 from rig_lightning.training import unpad
 
 
@@ -60,8 +63,13 @@ def score_baselines(data: str, num_points: int, max_joints: int, seed: int, batc
     config = ExampleConfig(num_points, max_joints, keep_mesh=True)
     stream = EvalStream("test", resolve_datasets(data, "test"), config, batch_size, seed)
     nearest_bone, spanning_tree = SkinningMetrics(), ConnectivityMetrics()
+    random_points, rng = [], np.random.default_rng(seed)
     for batch in stream:
         gt = [unpad(batch, i)[:2] for i in range(len(batch["points"]))]
+        for cloud, (joints, _), tolerance in zip(batch["points"].numpy(), gt, batch["feature_size"].numpy()):
+            chosen = cloud[rng.choice(len(cloud), size=len(joints), replace=False)]
+            scores = F.joint_matching(chosen, joints.numpy(), tolerance[: len(joints)])
+            random_points.append(scores | {"cd_j2j": F.cd_j2j(chosen, joints.numpy())})
         # the shards are in the metric frame, as the GT joints are
         nearest_bone.update(
             [torch.from_numpy(nearest_bone_weights(v.numpy(), j.numpy(), p.numpy()))
@@ -73,6 +81,7 @@ def score_baselines(data: str, num_points: int, max_joints: int, seed: int, batc
             [j for j, _ in gt], [p for _, p in gt],
         )
     return {
+        "random_points": {key: float(np.mean([row[key] for row in random_points])) for key in random_points[0]},
         "nearest_bone": nearest_bone.compute(),
         "spanning_tree": spanning_tree.compute(),
         "bpy_installed": importlib.util.find_spec("bpy") is not None,  # bone heat: not measured

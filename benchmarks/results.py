@@ -114,9 +114,10 @@ def checkpoint_step(path: Path) -> int:
 
 
 def logged_steps(log: Path) -> int:
-    """The last step of a run's CSV log (CSVLogger's metrics.csv)."""
+    """The optimizer steps of a run, from its CSV log (CSVLogger's metrics.csv): the rows after
+    step N are logged under N - 1 (0-based)."""
     with open(log, newline="") as f:
-        return max(int(row["step"]) for row in csv.DictReader(f) if row.get("step"))
+        return 1 + max(int(row["step"]) for row in csv.DictReader(f) if row.get("step"))
 
 
 def display_path(path: Path) -> str:

@@ -138,6 +138,8 @@ def results_markdown(metrics: dict, baselines: dict, test: dict, recipe_steps: i
         f"{int(shipped['num_shapes'])} shapes got no joint.", "",
         "## The shipped model against the targets", "",
         *_table(["metric", "shipped", "target", "met", "gap"], target_rows(shipped, baselines)), "",
+        f"For scale, random surface points (as many as the GT joints) score CD-J2J "
+        f"{_number(baselines['random_points']['cd_j2j'])} and joint IoU {_number(baselines['random_points']['iou'])}. "
         f"Generated skeletons have {_number(shipped['predicted_joints'])} joints on average and miss the "
         f"GT count by {_number(shipped['joint_count_error'])} joints per shape; tree edit distance "
         f"{_number(shipped['edit_distance'])}.", "",
@@ -166,8 +168,8 @@ GAP_NOTES = [
     "error above), and a skeleton of the wrong length cannot reach a high IoU even when every "
     "joint it places is good. A head that predicts the joint count (or the joints still to come), "
     "or training the stop on the model's own generated prefixes, would attack it directly.",
-    "- Longer training and a larger preset: the validation curves were still improving when the "
-    "cosine schedule ended; the paper trains a 12-layer, 1024-wide network for days on GPUs. A "
+    "- Longer training and a larger preset: the validation curves were still improving, slowly, when "
+    "the cosine schedule ended; the paper trains a 12-layer, 1024-wide network for days on GPUs. A "
     "GPU run of the `paper` preset on more synthetic assets is the obvious next step.",
     "",
 ]
