@@ -39,7 +39,7 @@ from data_tools.synth.generate import CATEGORIES, run_synth
 from rig_lightning.data import ExampleConfig, collate, resolve_datasets
 from rig_lightning.data.examples import key_generator, make_example
 from rig_lightning.evaluate import evaluate
-from rig_lightning.export import load_model, shipped_model_dir
+from rig_lightning.export import load_model, read_checkpoint, shipped_model_dir
 from rig_lightning.io.shards import decode_sample
 from rig_lightning.viz import figure_to_png, skeleton_figure
 
@@ -110,7 +110,7 @@ def train_ablations(args) -> None:
 
 def checkpoint_step(path: Path) -> int:
     """The optimizer steps a Lightning checkpoint has taken."""
-    return int(torch.load(path, map_location="cpu", weights_only=False)["global_step"])
+    return int(read_checkpoint(path)["global_step"])
 
 
 def logged_steps(log: Path) -> int:
@@ -127,7 +127,7 @@ def display_path(path: Path) -> str:
 
 
 def trained_models() -> dict[str, dict]:
-    """name -> {"model": path, "steps": int or None} of the shipped model and every trained run."""
+    """name -> {"model": path, "steps": training steps} of the shipped model and every trained run."""
     shipped = shipped_model_dir()
     if shipped is None:
         raise SystemExit("no shipped model in rig_lightning/assets/model: export one first")
