@@ -67,7 +67,7 @@ def score_baselines(data: str, num_points: int, max_joints: int, seed: int, batc
     for batch in stream:
         gt = [unpad(batch, i)[:2] for i in range(len(batch["points"]))]
         for cloud, (joints, _), tolerance in zip(batch["points"].numpy(), gt, batch["feature_size"].numpy()):
-            chosen = cloud[rng.choice(len(cloud), size=len(joints), replace=False)]
+            chosen = F.random_surface_joints(cloud, len(joints), rng)
             scores = F.joint_matching(chosen, joints.numpy(), tolerance[: len(joints)])
             random_points.append(scores | {"cd_j2j": F.cd_j2j(chosen, joints.numpy())})
         # the shards are in the metric frame, as the GT joints are

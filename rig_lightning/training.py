@@ -188,7 +188,7 @@ class RigLightningModule(L.LightningModule):
             self.metrics[f"{stage}_joint_count_error"].update(abs(len(skeleton.joints) - len(joints)))
         rng = np.random.default_rng(0)
         for cloud, joints in zip(points.cpu().numpy(), gt_joints):
-            chosen = cloud[rng.choice(len(cloud), size=len(joints), replace=False)]
+            chosen = functional.random_surface_joints(cloud, len(joints), rng)
             self.metrics[f"{stage}_random_cd_j2j"].update(functional.cd_j2j(chosen, joints.cpu().numpy()))
         if self._picture is None:
             shown = slice(0, self.hparams.picture_shapes)

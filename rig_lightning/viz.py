@@ -13,10 +13,13 @@ VIEWS = ((0, 1, "front"), (2, 1, "side"))
 
 
 def _draw_skeleton(ax, joints, parents, u, v, color, label):
-    joints = np.asarray(joints)
-    for child, parent in enumerate(np.asarray(parents)):
-        if parent >= 0:
-            ax.plot(joints[[parent, child], u], joints[[parent, child], v], color=color, lw=1.5)
+    from matplotlib.collections import LineCollection
+
+    joints, parents = np.asarray(joints), np.asarray(parents)
+    children = np.flatnonzero(parents >= 0)
+    # one collection for all bones: an artist per bone made the preview a third of `rig`'s writing
+    bones = np.stack([joints[parents[children]], joints[children]], axis=1)[:, :, [u, v]]  # (B, 2, 2)
+    ax.add_collection(LineCollection(bones, colors=color, linewidths=1.5))
     if len(joints):
         ax.scatter(joints[:, u], joints[:, v], s=12, color=color, label=label, zorder=3)
 

@@ -11,6 +11,7 @@
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -55,12 +56,47 @@ def read_obj(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     rig_info, our `_rig.txt`). So `v` and `f` are read here; polygons are fanned into triangles;
     everything else (normals, uvs, groups, materials) is ignored.
     """
-    vertices: list[list[float]] = []
-    faces: list[list[int]] = []
     try:
         text = Path(path).read_text(errors="replace")
     except OSError as error:
         raise RigFileError(path, None, f"cannot read the file ({error.strerror})") from None
+    parsed = _parse_triangle_obj(text)
+    vertices, faces = parsed if parsed is not None else _parse_obj_lines(text, path)
+    check_mesh(vertices, faces, path)
+    return vertices, faces.astype(np.int32)
+
+
+# `v x y z ...` and `f a b c` lines (ids positive, each maybe followed by /uv/normal ids), in an
+# ASCII text whose only whitespace within lines is spaces, tabs and the \r of \r\n
+_V_LINE = re.compile(r"^[ \t]*v[ \t]+(\S+)[ \t]+(\S+)[ \t]+(\S+)", re.M)
+_TRIANGLE_LINE = re.compile(r"^[ \t]*f" + r"[ \t]+(\d+)(?:/\S*)?" * 3 + r"[ \t\r]*$", re.M)
+_ANY_V_LINE, _ANY_F_LINE = re.compile(r"^[ \t]*v\s", re.M), re.compile(r"^[ \t]*f\s", re.M)
+
+
+def _parse_triangle_obj(text: str) -> tuple[np.ndarray, np.ndarray] | None:
+    """The common OBJ (triangles, positive ids, ASCII) read with regular expressions, a few
+    times faster than line by line; None for any other file, which `_parse_obj_lines` reads
+    (and whose errors it places on their line)."""
+    if not text.isascii() or any(c in text for c in "\x0b\x0c\x1c\x1d\x1e\x1f") or (
+        text.count("\r") != text.count("\r\n")
+    ):
+        return None  # whitespace or line breaks that str.split and splitlines see and [ \t] does not
+    vertex_rows, face_rows = _V_LINE.findall(text), _TRIANGLE_LINE.findall(text)
+    if len(vertex_rows) != len(_ANY_V_LINE.findall(text)) or len(face_rows) != len(_ANY_F_LINE.findall(text)):
+        return None  # a short vertex line, a polygon, a negative id or a malformed face
+    try:
+        vertices = np.array(vertex_rows, np.float32).reshape(-1, 3)
+    except ValueError:
+        return None  # a malformed number
+    faces = np.array(face_rows, np.int64).reshape(-1, 3) - 1
+    return (vertices, faces) if not faces.size or faces.min() >= 0 else None  # id 0: an error
+
+
+def _parse_obj_lines(text: str, path: str | Path) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices (float32) and fanned triangles (int64) of an OBJ's text, line by line; raises
+    RigFileError naming the line of a malformed `v` or `f` line."""
+    vertices: list[list[float]] = []
+    faces: list[list[int]] = []
     for number, line in enumerate(text.splitlines(), 1):
         tokens = line.split()
         if not tokens:
@@ -84,10 +120,7 @@ def read_obj(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
             if 0 in raw or min(ids) < 0:
                 raise RigFileError(path, number, "face line has vertex id 0 or one before the first vertex")
             faces.extend([ids[0], ids[k], ids[k + 1]] for k in range(1, len(ids) - 1))
-    vertices_array = np.asarray(vertices, np.float32).reshape(-1, 3)
-    faces_array = np.asarray(faces, np.int64).reshape(-1, 3)
-    check_mesh(vertices_array, faces_array, path)
-    return vertices_array, faces_array.astype(np.int32)
+    return np.asarray(vertices, np.float32).reshape(-1, 3), np.asarray(faces, np.int64).reshape(-1, 3)
 
 
 def load_mesh(path: str | Path) -> tuple[np.ndarray, np.ndarray]:

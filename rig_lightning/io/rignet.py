@@ -224,9 +224,11 @@ def write_rig_info(path: str | Path, rig: Rig) -> None:
     order = bfs_order(rig.parents)
     lines.append(f"root {names[order[0]]}")
     if rig.weights is not None:
-        for vertex, row in enumerate(rig.weights):
-            pairs = " ".join(f"{names[k]} {row[k]:.9g}" for k in np.flatnonzero(row))
-            lines.append(f"skin {vertex} {pairs}")
+        vertices, joints = np.nonzero(rig.weights)  # row by row, joints in order within a row
+        pairs = [f"{names[k]} {w:.9g}" for k, w in zip(joints.tolist(), rig.weights[vertices, joints].tolist())]
+        ends = np.cumsum(np.bincount(vertices, minlength=len(rig.weights))).tolist()
+        lines += [f"skin {vertex} {' '.join(pairs[start:end])}"
+                  for vertex, (start, end) in enumerate(zip([0, *ends], ends))]
     children = children_of(rig.parents)
     lines += [f"hier {names[parent]} {names[child]}" for parent in order for child in children[parent]]
     Path(path).write_text("\n".join(lines) + "\n")

@@ -117,6 +117,13 @@ def cd_b2b(pj, pp, gj, gp) -> float:
     return _chamfer(sample_skeleton(pj, pp), sample_skeleton(gj, gp))
 
 
+def random_surface_joints(points, count: int, rng: np.random.Generator) -> np.ndarray:
+    """``count`` distinct rows of the shape's points (N, 3) drawn at random: the joints of a model
+    that learned nothing, the floor the joint metrics of a trained model must beat."""
+    points = points_array(points)
+    return points[rng.choice(len(points), size=count, replace=False)]
+
+
 def joint_matching(pj, gj, tolerance) -> dict[str, float]:
     """Joint IoU, precision and recall under a one-to-one (Hungarian) matching.
 

@@ -55,9 +55,10 @@ class Schedule(nn.Module):
             "sqrt_abar": abar.sqrt(),
             "sqrt_1m_abar": (1 - abar).sqrt(),
             "steps": steps,
-            # x0 from (x_t, eps) on the respaced chain
-            "recip_sqrt_abar": abar_s.rsqrt(),
-            "sqrt_recip_abar_m1": (1 / abar_s - 1).sqrt(),
+            # x0 = x_coef * x_t + prediction_coef * prediction on the respaced chain:
+            # eps: x0 = (x_t - sqrt(1 - abar) eps) / sqrt(abar); v: x0 = sqrt(abar) x_t - sqrt(1 - abar) v
+            "x0_from_eps": torch.stack([abar_s.rsqrt(), -(1 / abar_s - 1).sqrt()]),
+            "x0_from_v": torch.stack([abar_s.sqrt(), -(1 - abar_s).sqrt()]),
             # posterior q(x_{i-1} | x_i, x0) of the respaced chain: mean = c0 * x0 + ct * x_t
             "post_c0": beta_s * abar_prev.sqrt() / (1 - abar_s),
             "post_ct": (1 - abar_prev) * (1 - beta_s).sqrt() / (1 - abar_s),
@@ -75,29 +76,24 @@ class Schedule(nn.Module):
         """v = sqrt(alpha_bar_t) noise - sqrt(1 - alpha_bar_t) x0, the v-prediction target."""
         return self.sqrt_abar[t, None] * noise - self.sqrt_1m_abar[t, None] * x0
 
-    def eps_from_velocity(self) -> list[tuple[float, float]]:
-        """(sqrt(1 - alpha_bar), sqrt(alpha_bar)) of every respaced step, the coefficients of
-        eps = c_x * x_t + c_v * v."""
-        steps = self.steps
-        return list(zip(self.sqrt_1m_abar[steps].tolist(), self.sqrt_abar[steps].tolist()))
-
-    def sample(self, eps_fn, x: Tensor, temperature: float, clip: float,
-               generator: torch.Generator | None) -> Tensor:
+    def sample(self, predict_fn, x: Tensor, temperature: float, clip: float,
+               generator: torch.Generator | None, target: str = "eps") -> Tensor:
         """Ancestral sampling on the respaced chain from start noise x (N, C).
 
-        eps_fn(x, i) predicts the noise of x at respaced step i (timestep `steps[i]`). Predicted
-        x0 is clipped to [-clip, clip]. One (N, C) noise draw per step except the last, whose
-        posterior variance is zero.
+        predict_fn(x, i) predicts the `target` ("eps" or "v") of x at respaced step i (timestep
+        `steps[i]`). Predicted x0 is clipped to [-clip, clip]. One (N, C) noise draw per step
+        except the last, whose posterior variance is zero.
         """
-        # python floats: scalar tensors would cost an indexing op and a copy each per step
-        coefs = zip(*(b.tolist() for b in (self.recip_sqrt_abar, self.sqrt_recip_abar_m1,
-                                           self.post_c0, self.post_ct, self.post_std)))
-        for i, (a, b, c0, ct, std) in reversed(list(enumerate(coefs))):
-            x0 = (a * x - b * eps_fn(x, i)).clamp(-clip, clip)
-            x = c0 * x0 + ct * x
+        # python floats and in-place updates: the head is tiny, so every tensor op saved per step
+        # is time saved (a step costs ~30 ops of a few microseconds each on a CPU)
+        x0_coefs = self.x0_from_eps if target == "eps" else self.x0_from_v
+        coefs = zip(*(b.tolist() for b in (*x0_coefs, self.post_c0, self.post_ct, self.post_std)))
+        for i, (x_coef, prediction_coef, c0, ct, std) in reversed(list(enumerate(coefs))):
+            x0 = torch.add(x * x_coef, predict_fn(x, i), alpha=prediction_coef).clamp_(-clip, clip)
+            x = torch.add(x0 * c0, x, alpha=ct)
             if i > 0:
                 noise = torch.randn(x.shape, generator=generator, device=x.device, dtype=x.dtype)
-                x = x + (temperature * std) * noise
+                x.add_(noise, alpha=temperature * std)
         return x
 
 
@@ -155,13 +151,17 @@ class DiffusionJointHead(nn.Module):
         return self.modulation(F.silu(c)) + self.scale_one
 
     def denoise(self, x: Tensor, mods: Tensor) -> Tensor:
-        """Predicted noise (N, 3) for noisy joints x (N, 3) under modulations `mods`."""
+        """Predicted eps or v (N, 3) for noisy joints x (N, 3) under modulations `mods`."""
+        # F.linear on the layers' weights instead of module calls (each block's Sequential is
+        # Linear, SiLU, Linear): sampling runs this 50 times per joint, and on a CPU the module
+        # call overhead was a quarter of the time
         mods = mods.chunk(3 * self.depth + 2, dim=-1)
-        h = self.inp(x)  # (N, w)
-        for i, block in enumerate(self.blocks):
+        h = F.linear(x, self.inp.weight, self.inp.bias)  # (N, w)
+        for i, (fc1, _, fc2) in enumerate(self.blocks):
             shift, scale, gate = mods[3 * i : 3 * i + 3]
-            h = torch.addcmul(h, gate, block(_modulate(h, shift, scale)))  # h + gate * block
-        return self.out(_modulate(h, mods[-2], mods[-1]))
+            hidden = F.silu(F.linear(_modulate(h, shift, scale), fc1.weight, fc1.bias))
+            h = torch.addcmul(h, gate, F.linear(hidden, fc2.weight, fc2.bias))  # h + gate * block
+        return F.linear(_modulate(h, mods[-2], mods[-1]), self.out.weight, self.out.bias)
 
     def loss(self, context: Tensor, joints: Tensor) -> Tensor:
         """Mean eps- (or v-) MSE for (N, d) contexts and (N, 3) metric targets, with `batch_mul`
@@ -188,18 +188,14 @@ class DiffusionJointHead(nn.Module):
         time = self.embed_time(s.steps)  # (S, w): the respaced timesteps, embedded once
         # the modulations do not depend on x: compute those of all S steps in one matmul
         # instead of S matrix-vector products (the largest weight of the head)
-        mods = self.modulations(cond[:, None] + time[None])  # (N, S, (3 * depth + 2) * w)
+        mods = self.modulations(cond[:, None] + time[None]).unbind(1)  # S x (N, (3 * depth + 2) * w)
         x = torch.randn(context.shape[0], 3, generator=generator, device=context.device,
                         dtype=context.dtype)
-        if self.target == "eps":
-            def eps_fn(x, i):
-                return self.denoise(x, mods[:, i])
-        else:
-            coefs = s.eps_from_velocity()
 
-            def eps_fn(x, i):
-                return torch.add(coefs[i][0] * x, self.denoise(x, mods[:, i]), alpha=coefs[i][1])
-        x = s.sample(eps_fn, x, temperature, clip=self.joint_scale, generator=generator)
+        def predict(x, i):
+            return self.denoise(x, mods[i])
+
+        x = s.sample(predict, x, temperature, clip=self.joint_scale, generator=generator, target=self.target)
         return x / self.joint_scale
 
 

@@ -6,7 +6,15 @@ import numpy as np
 import pytest
 import trimesh
 
-from rig_lightning.io.mesh import RigFileError, check_mesh, load_mesh, read_obj, settle_weight_sums
+from rig_lightning.io.mesh import (
+    RigFileError,
+    _parse_obj_lines,
+    _parse_triangle_obj,
+    check_mesh,
+    load_mesh,
+    read_obj,
+    settle_weight_sums,
+)
 
 OBJ_WITH_SEAMS = """# uv seams, normals, materials, an unreferenced vertex, a quad and negative ids
 mtllib missing.mtl
@@ -35,6 +43,33 @@ def test_read_obj_keeps_the_order_of_v_lines(tmp_path):
     np.testing.assert_array_equal(vertices, [[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1], [5, 5, 5]])
     np.testing.assert_array_equal(faces, [[0, 1, 2], [0, 1, 3], [0, 3, 2], [0, 1, 3]])
     assert vertices.dtype == np.float32 and faces.dtype == np.int32
+
+
+def test_fast_obj_reader_agrees_with_the_line_reader(tmp_path):
+    # a textured sphere as trimesh writes it: `f a/b/c` triangles, `vt`/`vn` lines
+    sphere = trimesh.creation.icosphere(subdivisions=2)
+    sphere.visual = trimesh.visual.TextureVisuals(uv=sphere.vertices[:, :2] * 0.5 + 0.5)
+    text = trimesh.exchange.obj.export_obj(sphere, include_normals=True, include_texture=True)
+    assert " f " not in text and "/" in text.split("\nf ", 1)[1].splitlines()[0]
+    for variant in (text, text.replace("\n", "\r\n"), "  " + text.replace("\nv ", "\n\tv  ")):
+        fast = _parse_triangle_obj(variant)
+        assert fast is not None
+        for got, expected in zip(fast, _parse_obj_lines(variant, "x.obj")):
+            np.testing.assert_array_equal(got, expected)
+    assert len(fast[0]) == len(sphere.vertices) and len(fast[1]) == len(sphere.faces)
+
+
+@pytest.mark.parametrize(
+    "text",
+    [
+        OBJ_WITH_SEAMS,  # a quad and negative ids
+        "v 0 0 0\nv 1 0 0\nv\xa00 1 0\nf 1 2 3\n",  # a no-break space str.split splits on
+        "v 0 0 0\rv 1 0 0\rv 0 1 0\rf 1 2 3\r",  # old Mac line ends
+        "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3x\n",  # malformed: the line reader names the line
+    ],
+)
+def test_fast_obj_reader_leaves_other_files_to_the_line_reader(text):
+    assert _parse_triangle_obj(text) is None
 
 
 @pytest.mark.parametrize(

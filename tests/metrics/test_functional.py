@@ -183,3 +183,14 @@ def test_skinning_scores_by_hand():
 def test_skinning_scores_without_valid_vertex():
     scores = F.skinning_scores(np.ones((2, 2)) / 2, np.full((2, 2), 0.2))
     assert all(math.isnan(v) for v in scores.values())
+
+
+def test_random_surface_joints_are_distinct_points_of_the_shape():
+    points = np.arange(30, dtype=np.float32).reshape(10, 3)  # row i = (3i, 3i + 1, 3i + 2)
+    chosen = F.random_surface_joints(torch.from_numpy(points), 10, np.random.default_rng(0))
+    # all ten rows, each once, in a shuffled order
+    np.testing.assert_array_equal(np.sort(chosen[:, 0]), points[:, 0])
+    assert not np.array_equal(chosen, points)
+    again = F.random_surface_joints(points, 4, np.random.default_rng(0))
+    assert again.shape == (4, 3) and np.array_equal(again, F.random_surface_joints(points, 4, np.random.default_rng(0)))
+    assert len({tuple(row) for row in again}) == 4

@@ -68,8 +68,8 @@ def test_sampler_with_the_exact_denoiser_of_a_gaussian():
 
 def test_velocity_target_and_its_sampler_agree_with_eps():
     """v = sqrt(abar) eps - sqrt(1 - abar) x0 gives back x0 and eps from x_t; sampling with the
-    exact v-denoiser of a Gaussian, converted by `eps_from_velocity`, draws what the exact
-    eps-denoiser draws with the same random numbers."""
+    exact v-denoiser of a Gaussian (target "v") draws what the exact eps-denoiser draws with
+    the same random numbers."""
     s = Schedule(1000, 50)
     x0, noise, t = torch.randn(5, 3), torch.randn(5, 3), torch.tensor([0, 10, 499, 900, 999])
     a, b = s.sqrt_abar[t, None], s.sqrt_1m_abar[t, None]
@@ -88,11 +88,10 @@ def test_velocity_target_and_its_sampler_agree_with_eps():
         a = abar[s.steps[i]]
         return (eps(x, i) - (1 - a).sqrt() * x) / a.sqrt()
 
-    coefs = s.eps_from_velocity()
     start = torch.randn(2000, 3, generator=torch.Generator().manual_seed(0))
     from_eps = s.sample(eps, start, 1.0, clip=10.0, generator=torch.Generator().manual_seed(1))
-    from_v = s.sample(lambda x, i: coefs[i][0] * x + coefs[i][1] * velocity(x, i), start, 1.0,
-                      clip=10.0, generator=torch.Generator().manual_seed(1))
+    from_v = s.sample(velocity, start, 1.0, clip=10.0, generator=torch.Generator().manual_seed(1),
+                      target="v")
     torch.testing.assert_close(from_v, from_eps, atol=1e-3, rtol=0)
 
 

@@ -1,0 +1,97 @@
+"""Skeleton quality and joint-head time against the number of diffusion sampling steps.
+
+    python benchmarks/sampling_steps.py [--model shipped|DIR|X.ckpt] [--data "data/results_test/*.tar"]
+                                        [--steps 50 25 20 10] [--samples 1] [--seed 0]
+
+`sampling_steps` only sets how many respaced steps the ancestral sampler takes (the weights
+were trained on all 1000 timesteps), so one trained model can be sampled with each count. For
+every count, the skeletons of every shape of `--data` (all splits of a test set made by
+`benchmarks/results.py data`) are generated from the same points and the same seeds, and scored
+with the skeleton metrics of METRICS.md as `rig-lightning evaluate` scores them; the joint head's
+time per generated joint is measured in the same run. The joint head is most of `rig`'s
+generation time (docs/downstream.md), so this is the trade to choose `sampling_steps` from.
+"""
+from __future__ import annotations
+
+import argparse
+import time
+from dataclasses import replace
+
+import torch
+from harness import machine
+from torchmetrics import MeanMetric
+
+from rig_lightning.data import EvalStream, ExampleConfig, resolve_datasets
+from rig_lightning.export import load_model, resolve_model_path
+from rig_lightning.metrics import SkeletonMetrics
+from rig_lightning.model import RigAnything
+from rig_lightning.training import unpad
+
+SHOWN = ("iou", "precision", "recall", "cd_j2j", "cd_b2b")
+
+
+def with_sampling_steps(model: RigAnything, steps: int) -> RigAnything:
+    """The same weights with `steps` sampling steps (the schedule holds no weights)."""
+    resampled = RigAnything(replace(model.config, sampling_steps=steps))
+    resampled.load_state_dict(model.state_dict())
+    return resampled.eval()
+
+
+def score(model: RigAnything, data: str, samples: int, seed: int) -> dict[str, float]:
+    """Skeleton metrics, mean generated joints, and joint-head milliseconds per generated joint."""
+    config = ExampleConfig(model.config.num_points, model.config.max_joints)
+    stream = EvalStream("test", resolve_datasets(data, "test"), config, 8, seed)
+    skeleton, joints = SkeletonMetrics(), MeanMetric()
+    head, head_seconds, head_calls = model.joint_head, [0.0], [0]
+    sample = head.sample
+
+    def timed_sample(*args, **kwargs):
+        start = time.perf_counter()
+        result = sample(*args, **kwargs)
+        head_seconds[0] += time.perf_counter() - start
+        head_calls[0] += 1
+        return result
+
+    head.sample = timed_sample  # an instance attribute: only this model copy is timed
+    with torch.inference_mode():
+        for index, batch in enumerate(stream):
+            generator = torch.Generator().manual_seed(seed + index)  # as `evaluate` seeds a batch
+            predicted = model.generate(batch["points"], batch["normals"], num_samples=samples,
+                                       generator=generator)
+            gt_joints, gt_parents, tolerance = zip(*(unpad(batch, i) for i in range(len(predicted))))
+            skeleton.update([s.joints for s in predicted], [s.parents for s in predicted],
+                            gt_joints, gt_parents, tolerance)
+            for s in predicted:
+                joints.update(len(s.joints))
+    values = skeleton.compute()
+    # a head call draws one joint for every sequence of the batch at once
+    return values | {"joints": float(joints.compute()), "head_ms": 1e3 * head_seconds[0] / head_calls[0]}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--model", default="shipped", help="shipped, a model folder or a .ckpt")
+    parser.add_argument("--data", default="data/results_test/*.tar")
+    parser.add_argument("--steps", type=int, nargs="+", default=[50, 25, 20, 10])
+    parser.add_argument("--samples", type=int, default=1)
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+    path = resolve_model_path(None if args.model == "shipped" else args.model)
+    model = load_model(path)
+    print(machine())
+    print(f"model {path} (trained with sampling_steps = {model.config.sampling_steps}), data {args.data}, "
+          f"{args.samples} sample(s) per shape, seed {args.seed}")
+    rows = {steps: score(with_sampling_steps(model, steps), args.data, args.samples, args.seed)
+            for steps in args.steps}
+    reference = rows[args.steps[0]]
+    print(f"| steps | {' | '.join(SHOWN)} | joints | head ms per joint | head time vs {args.steps[0]} |")
+    print("|---" * (len(SHOWN) + 4) + "|")
+    for steps, row in rows.items():
+        print(f"| {steps} | {' | '.join(f'{row[k]:.3f}' for k in SHOWN)} | {row['joints']:.1f} | "
+              f"{row['head_ms']:.2f} | {row['head_ms'] / reference['head_ms']:.2f} |")
+    print(f"shapes: {int(reference['num_shapes'])}; time per joint is per call, which draws the joint "
+          "of every shape of a batch of 8 at once")
+
+
+if __name__ == "__main__":
+    main()
