@@ -17,7 +17,8 @@ is a training shape).
   default; with fewer steps the unchanged recipe is trained too (`reference`), so that every
   row of the table has had the same budget. Runs go to runs/ablations/<name>/ (not in git).
 - `evaluate` runs `rig-lightning evaluate` for the shipped model and every trained ablation
-  (results/report/<name>/metrics.json), scores the baselines (`baselines.py`) and draws the
+  (results/report/<name>/metrics.json; the shipped model also with a second seed, to show the
+  noise of one evaluation), scores the baselines (`baselines.py`) and draws the
   galleries: one test shape of every category, and posed (augmented) test shapes.
 - `report` writes docs/RESULTS.md (`results_markdown.py`) and the training-curve figure.
 """
@@ -32,7 +33,7 @@ from pathlib import Path
 
 import torch
 from baselines import score_baselines
-from results_markdown import results_markdown, training_curves_png
+from results_markdown import OTHER_SEED_RUN, results_markdown, training_curves_png
 from webdataset.tariterators import tarfile_samples
 
 from data_tools.synth.generate import CATEGORIES, run_synth
@@ -143,9 +144,13 @@ def evaluate_all(args) -> None:
     """Metrics of every trained model and of the baselines on the test split, and the galleries."""
     REPORT_DATA.mkdir(parents=True, exist_ok=True)
     models = trained_models()
-    for name, entry in models.items():
+    # the shipped model once more with seed EVAL_SEED + 1 (other points, other diffusion noise): how
+    # far two evaluations of one model differ, the noise level of the comparisons
+    runs = [(name, entry, EVAL_SEED) for name, entry in models.items()] + [
+        (OTHER_SEED_RUN, models["shipped"], EVAL_SEED + 1)]
+    for name, entry, seed in runs:
         out = REPORT_DATA / name
-        evaluate(test_urls(), out, model=str(entry["model"]), seed=EVAL_SEED, gallery=0)
+        evaluate(test_urls(), out, model=str(entry["model"]), seed=seed, gallery=0)
         report = json.loads((out / "metrics.json").read_text())
         report["settings"] |= {"model": display_path(entry["model"]), "steps": entry["steps"]}
         (out / "metrics.json").write_text(json.dumps(report, indent=2) + "\n")

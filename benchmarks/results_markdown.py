@@ -26,6 +26,7 @@ RUNS = {  # name -> what the run is
     "no_normals": "no normals (points only)",
     "no_pose_augmentation": "no pose augmentation",
 }
+OTHER_SEED_RUN = "shipped_other_seed"  # the shipped model evaluated with a second seed (results.py)
 CURVES = (("train/loss", "training loss"), ("val/cd_j2j", "validation CD-J2J"),
           ("val/iou", "validation joint IoU"), ("val/joint_count_error", "validation |joints - GT joints|"))
 
@@ -68,11 +69,20 @@ def ablation_section(metrics: dict, recipe_steps: int) -> list[str]:
         "for the same number of steps (batch 16, the same cosine schedule); `reference` is the unchanged "
         f"recipe when that budget is shorter than the shipped model's {recipe_steps} steps. Budgets in "
         f"this table: {', '.join(map(str, budgets))} steps.", "",
-        *_table(["run", "steps", "IoU", "prec.", "rec.", "CD-J2J", "CD-J2B", "CD-B2B", "ED", "joints",
-                 "abs(joints - GT)"],
+        *_table(["run", "steps", "sampling steps", "IoU", "prec.", "rec.", "CD-J2J", "CD-J2B", "CD-B2B", "ED",
+                 "joints", "abs(joints - GT)"],
                 [[f"`{name}`: {RUNS[name]}", str(metrics[name]["settings"]["steps"]),
+                  str(metrics[name]["settings"].get("sampling_steps", "?")),
                   *(_number(metrics[name][key]) for key in SKELETON_COLUMNS)] for name in trained]),
     ]
+    other = metrics.get(OTHER_SEED_RUN)
+    if other:
+        shipped = metrics["shipped"]
+        lines += ["", f"Noise: the shipped model evaluated again with seed {other['settings']['seed']} (other "
+                  f"input points, other diffusion noise) scores IoU {_number(other['iou'])} (against "
+                  f"{_number(shipped['iou'])}), CD-J2J {_number(other['cd_j2j'])} ({_number(shipped['cd_j2j'])}) "
+                  f"and {_number(other['predicted_joints'])} joints ({_number(shipped['predicted_joints'])}): "
+                  "differences between rows of that size are within the noise of one evaluation."]
     if missing:
         lines += ["", "Not trained yet: " + ", ".join(f"`{name}`" for name in missing)
                   + " (`python benchmarks/results.py ablations` trains them: about 2 hours each on 2 CPU "
@@ -134,7 +144,9 @@ def results_markdown(metrics: dict, baselines: dict, test: dict, recipe_steps: i
         "`python benchmarks/results.py all`; the numbers are in `results/report/`.", "",
         "Frame of `shared/design/METRICS.md` (longest bounding-box side 1), distances unscaled (papers "
         f"print them x 100). One skeleton per shape (samples = {settings['samples']}, temperature "
-        f"{settings['temperature']}, seed {settings['seed']}); {int(shipped['num_invalid'])} of "
+        f"{settings['temperature']}, seed {settings['seed']}, {settings.get('sampling_steps', '?')} diffusion "
+        "sampling steps per joint); `rig` keeps the best of 4 candidates by default, so its skeletons can "
+        f"be slightly better than these. {int(shipped['num_invalid'])} of "
         f"{int(shipped['num_shapes'])} shapes got no joint.", "",
         "## The shipped model against the targets", "",
         *_table(["metric", "shipped", "target", "met", "gap"], target_rows(shipped, baselines)), "",

@@ -189,7 +189,8 @@ def evaluate(data: str, out: Path, model: str | None = None, samples: int = 1, s
         raise DataError(f"{data}: no {split} sample could be evaluated (skipped: {dict(skipped) or 'none'})")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    settings = {"model": str(model_path), "data": data, "split": split, **asdict(options)}
+    settings = {"model": str(model_path), "data": data, "split": split, **asdict(options),
+                "sampling_steps": network.config.sampling_steps}
     report = {**_json_safe(metrics), "settings": settings, "skipped": dict(skipped)}
     (out / "metrics.json").write_text(json.dumps(report, indent=2) + "\n")
     (out / "metrics.md").write_text(metrics_markdown(_json_safe(metrics), settings, dict(skipped)))

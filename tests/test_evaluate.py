@@ -78,6 +78,7 @@ def test_evaluate_equals_the_functional_metrics(tiny_model_dir, synthetic_shards
                 "edit_distance", "skin_precision", "skin_recall", "skin_avg_l1"):  # INTERFACE.md's keys
         assert key in report
     assert report["settings"]["split"] == "test" and report["skipped"] == {}
+    assert report["settings"]["sampling_steps"] == 5  # the tiny model of conftest.py
     table = (out / "metrics.md").read_text()
     assert f"| `cd_j2j` | {report['cd_j2j']:.4f} |" in table
     assert (out / "gallery.png").read_bytes()[:4] == b"\x89PNG"

@@ -225,7 +225,8 @@ def write_rig_info(path: str | Path, rig: Rig) -> None:
     lines.append(f"root {names[order[0]]}")
     if rig.weights is not None:
         vertices, joints = np.nonzero(rig.weights)  # row by row, joints in order within a row
-        pairs = [f"{names[k]} {w:.9g}" for k, w in zip(joints.tolist(), rig.weights[vertices, joints].tolist())]
+        values = rig.weights[vertices, joints].tolist()
+        pairs = [f"{names[k]} {w:.9g}" for k, w in zip(joints.tolist(), values)]
         ends = np.cumsum(np.bincount(vertices, minlength=len(rig.weights))).tolist()
         lines += [f"skin {vertex} {' '.join(pairs[start:end])}"
                   for vertex, (start, end) in enumerate(zip([0, *ends], ends))]

@@ -192,5 +192,6 @@ def test_random_surface_joints_are_distinct_points_of_the_shape():
     np.testing.assert_array_equal(np.sort(chosen[:, 0]), points[:, 0])
     assert not np.array_equal(chosen, points)
     again = F.random_surface_joints(points, 4, np.random.default_rng(0))
-    assert again.shape == (4, 3) and np.array_equal(again, F.random_surface_joints(points, 4, np.random.default_rng(0)))
+    same_seed = F.random_surface_joints(points, 4, np.random.default_rng(0))
+    assert again.shape == (4, 3) and np.array_equal(again, same_seed)
     assert len({tuple(row) for row in again}) == 4
