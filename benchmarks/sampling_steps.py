@@ -18,7 +18,7 @@ import time
 from dataclasses import replace
 
 import torch
-from harness import machine
+from harness import load_average, machine
 from torchmetrics import MeanMetric
 
 from rig_lightning.data import EvalStream, ExampleConfig, resolve_datasets
@@ -91,6 +91,7 @@ def main() -> None:
               f"{row['head_ms']:.2f} | {row['head_ms'] / reference['head_ms']:.2f} |")
     print(f"shapes: {int(reference['num_shapes'])}; time per joint is per call, which draws the joint "
           "of every shape of a batch of 8 at once")
+    print(load_average())
 
 
 if __name__ == "__main__":

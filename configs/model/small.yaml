@@ -16,7 +16,7 @@ network:
   head_depth: 3
   joint_scale: 4.0
   diffusion_steps: 1000
-  sampling_steps: 50
+  sampling_steps: 20
   diffusion_batch_mul: 4
   diffusion_target: v
 lr: 1.0e-3  # the small network trains faster at 1e-3 than at 3e-4 (docs/learning_speed.md)

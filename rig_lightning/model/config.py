@@ -93,6 +93,7 @@ PRESETS: dict[str, RigAnythingConfig] = {
         pair_hidden=64,  # docs/learning_speed.md: 256 learned no faster per sample, cost more
         head_width=128,  # as good as 256 alone on a fixed conditioning (benchmarks/head_alone.py)
         head_depth=3,
+        sampling_steps=20,  # the metrics of 50 in half the head's time (benchmarks/sampling_steps.py)
         diffusion_batch_mul=4,
         diffusion_target="v",  # half the minutes of eps to a given CD-J2J early in training
     ),

@@ -7,7 +7,7 @@ error on x0 the eps loss weighs a timestep by its SNR and the v loss by 1 + SNR:
 where the head can only guess x0 from the transformer's context, the eps loss sends the context
 almost no gradient and the v loss behaves like the L2 regression (docs/learning_speed.md).
 Sampling runs ancestral DDPM steps on `sampling_steps`
-(50) evenly respaced timesteps, with the posterior variance of the respaced chain; as in MAR the
+(50 in the paper preset, 20 in `small`) evenly respaced timesteps, with the posterior variance of the respaced chain; as in MAR the
 temperature multiplies the standard deviation of the noise added at every step.
 
 The head works in its own units: metric joint coordinates (in [-0.5, 0.5]) times `joint_scale`,
@@ -84,8 +84,8 @@ class Schedule(nn.Module):
         `steps[i]`). Predicted x0 is clipped to [-clip, clip]. One (N, C) noise draw per step
         except the last, whose posterior variance is zero.
         """
-        # python floats and in-place updates: the head is tiny, so every tensor op saved per step
-        # is time saved (a step costs ~30 ops of a few microseconds each on a CPU)
+        # python floats and in-place updates: the head is tiny, so a step's time is the fixed cost
+        # of its few dozen tensor ops on a CPU, and every op saved counts
         x0_coefs = self.x0_from_eps if target == "eps" else self.x0_from_v
         coefs = zip(*(b.tolist() for b in (*x0_coefs, self.post_c0, self.post_ct, self.post_std)))
         for i, (x_coef, prediction_coef, c0, ct, std) in reversed(list(enumerate(coefs))):
@@ -153,8 +153,8 @@ class DiffusionJointHead(nn.Module):
     def denoise(self, x: Tensor, mods: Tensor) -> Tensor:
         """Predicted eps or v (N, 3) for noisy joints x (N, 3) under modulations `mods`."""
         # F.linear on the layers' weights instead of module calls (each block's Sequential is
-        # Linear, SiLU, Linear): sampling runs this 50 times per joint, and on a CPU the module
-        # call overhead was a quarter of the time
+        # Linear, SiLU, Linear): sampling runs this `sampling_steps` times per joint, and on a CPU
+        # the module call overhead was a large share of its time
         mods = mods.chunk(3 * self.depth + 2, dim=-1)
         h = F.linear(x, self.inp.weight, self.inp.bias)  # (N, w)
         for i, (fc1, _, fc2) in enumerate(self.blocks):
