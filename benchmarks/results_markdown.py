@@ -92,7 +92,16 @@ def ablation_section(metrics: dict, recipe_steps: int) -> list[str]:
     if l2 and l2["settings"]["steps"] == diffusion["settings"]["steps"]:
         lines += ["", f"Diffusion head against L2 head on the same budget: {diffusion['iou'] / l2['iou']:.2f}x "
                   "the joint IoU (the paper saw about 2x)."]
-    return lines + [""]
+    plain = metrics.get("no_pose_augmentation")
+    if plain and plain["settings"]["steps"] == diffusion["settings"]["steps"]:
+        lines += ["", f"Without pose augmentation the joint IoU is {_number(plain['iou'])} against "
+                  f"{_number(diffusion['iou'])} with it. Every test shape is as the generator built it (the "
+                  "generator already varies the rest pose), as every training shape is without augmentation; "
+                  "augmentation adds skinned deformations (random joint rotations, as in the posed gallery "
+                  "below) that this split does not contain, so it cannot show what augmentation is for, and "
+                  "with it part of the budget goes to inputs the test does not have."]
+    return lines + ["", "Each row is one training run: the noise of an evaluation is measured above, the spread "
+                    "between training runs of different seeds is not.", ""]
 
 
 def skinning_section(metrics: dict, baselines: dict) -> list[str]:
