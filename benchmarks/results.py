@@ -15,7 +15,8 @@ is a training shape).
 - `ablations` trains the recipe of the shipped model with one change each (the L2 regression
   head, no normals, no pose augmentation) for `--steps` steps, the shipped run's budget by
   default; with fewer steps the unchanged recipe is trained too (`reference`), so that every
-  row of the table has had the same budget. Runs go to runs/ablations/<name>/ (not in git).
+  row of the table has had the same budget. Runs go to runs/ablations/<name>/ (not in git); their
+  CSV logs and configs are copied to results/ablations/<name>/.
 - `evaluate` runs `rig-lightning evaluate` for the shipped model and every trained ablation
   (results/report/<name>/metrics.json; the shipped model also with a second seed, to show the
   noise of one evaluation), scores the baselines (`baselines.py`) and draws the
@@ -27,6 +28,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -50,6 +52,7 @@ TEST_SHAPES, TEST_SEED = 200, 99
 RECIPE = ROOT / "configs" / "synthetic_small.yaml"
 RECIPE_STEPS = 6000  # the shipped run's trainer.max_steps
 ABLATION_RUNS = ROOT / "runs" / "ablations"
+ABLATION_LOGS = ROOT / "results" / "ablations"  # their CSV logs and configs, kept in git
 REPORT_DATA = ROOT / "results" / "report"
 SHIPPED_LOG = ROOT / "results" / "shipped"
 DOC = ROOT / "docs" / "RESULTS.md"
@@ -96,6 +99,7 @@ def train_ablations(args) -> None:
         last = folder / "checkpoints" / "last.ckpt"
         if last.is_file() and checkpoint_step(last) >= args.steps:
             print(f"{name}: trained ({args.steps} steps)")
+            keep_log(name)
             continue
         command = [
             sys.executable, "-m", "rig_lightning", "fit", "--config", str(RECIPE), *options,
@@ -107,6 +111,16 @@ def train_ablations(args) -> None:
         folder.parent.mkdir(parents=True, exist_ok=True)
         with open(f"{folder}.log", "a") as log:
             subprocess.run(command, cwd=ROOT, stdout=log, stderr=subprocess.STDOUT, check=True)
+        keep_log(name)
+
+
+def keep_log(name: str) -> None:
+    """Copy a run's CSV log and resolved config (its latest version) to results/ablations/<name>/."""
+    latest = max((ABLATION_RUNS / name).glob("version_*"), key=lambda p: int(p.name.split("_")[1]))
+    kept = ABLATION_LOGS / name
+    kept.mkdir(parents=True, exist_ok=True)
+    for file in ("metrics.csv", "config.yaml"):
+        shutil.copyfile(latest / file, kept / file)
 
 
 def checkpoint_step(path: Path) -> int:

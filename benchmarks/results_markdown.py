@@ -68,7 +68,8 @@ def ablation_section(metrics: dict, recipe_steps: int) -> list[str]:
         "Each ablation is the shipped recipe (`configs/synthetic_small.yaml`) with one change, trained "
         "for the same number of steps (batch 16, the same cosine schedule); `reference` is the unchanged "
         f"recipe when that budget is shorter than the shipped model's {recipe_steps} steps. Budgets in "
-        f"this table: {', '.join(map(str, budgets))} steps.", "",
+        f"this table: {', '.join(map(str, budgets))} steps. Their CSV logs and configs are in "
+        "`results/ablations/`.", "",
         *_table(["run", "steps", "sampling steps", "IoU", "prec.", "rec.", "CD-J2J", "CD-J2B", "CD-B2B", "ED",
                  "joints", "abs(joints - GT)"],
                 [[f"`{name}`: {RUNS[name]}", str(metrics[name]["settings"]["steps"]),
