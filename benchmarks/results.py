@@ -1,7 +1,7 @@
 """Rebuild the results report (docs/RESULTS.md and docs/images/results_*.png) from scratch.
 
     python benchmarks/results.py all        # the four steps below, in order
-    python benchmarks/results.py data       # the test split: 200 creatures of seed 99
+    python benchmarks/results.py data       # training data (2000 of seed 1), test split (200 of seed 99)
     python benchmarks/results.py ablations  # train the paper's ablations (resumes a stopped run)
     python benchmarks/results.py evaluate   # every model and baseline on the test split
     python benchmarks/results.py report     # the report, from the files `evaluate` wrote
@@ -13,9 +13,10 @@ training run uses (an asset is drawn from the generator seeded by (seed, index),
 is a training shape).
 
 - `ablations` trains the recipe of the shipped model with one change each (the L2 regression
-  head, no normals, no pose augmentation) for `--steps` steps, the shipped run's budget by
-  default; with fewer steps the unchanged recipe is trained too (`reference`), so that every
-  row of the table has had the same budget. Runs go to runs/ablations/<name>/ (not in git); their
+  head, no normals, no pose augmentation) for `--steps` steps (default 1200, the budget of the
+  committed report: the four runs take about 1 h 40 min on 2 CPU cores); with a budget other than
+  the shipped run's 6000 steps the unchanged recipe is trained too (`reference`), so that the
+  ablations are compared with a run of the same budget. Runs go to runs/ablations/<name>/ (not in git); their
   CSV logs and configs are copied to results/ablations/<name>/.
 - `evaluate` runs `rig-lightning evaluate` for the shipped model and every trained ablation
   (results/report/<name>/metrics.json; the shipped model also with a second seed, to show the
@@ -47,10 +48,13 @@ from rig_lightning.io.shards import decode_sample
 from rig_lightning.viz import figure_to_png, skeleton_figure
 
 ROOT = Path(__file__).resolve().parent.parent
+TRAIN_DATA = ROOT / "data" / "synthetic"  # the recipe's data (configs/synthetic_small.yaml)
+TRAIN_SHAPES, TRAIN_SEED = 2000, 1
 TEST_DATA = ROOT / "data" / "results_test"
 TEST_SHAPES, TEST_SEED = 200, 99
 RECIPE = ROOT / "configs" / "synthetic_small.yaml"
 RECIPE_STEPS = 6000  # the shipped run's trainer.max_steps
+ABLATION_STEPS = 1200  # each ablation run's budget in the committed report (6000: ~2 h each)
 ABLATION_RUNS = ROOT / "runs" / "ablations"
 ABLATION_LOGS = ROOT / "results" / "ablations"  # their CSV logs and configs, kept in git
 REPORT_DATA = ROOT / "results" / "report"
@@ -77,12 +81,15 @@ def test_urls() -> str:
 
 
 def make_data(_args) -> None:
-    """The test split, written once (delete the folder to draw it again)."""
-    if (TEST_DATA / "index.json").is_file():
-        print(f"{TEST_DATA} exists; kept")
-        return
-    run_synth(TEST_DATA, num=TEST_SHAPES, seed=TEST_SEED, shard_size=64, workers=2)
-    print(f"{TEST_SHAPES} test shapes -> {TEST_DATA}")
+    """The recipe's training data and the test split, each written once (delete a folder to draw
+    it again)."""
+    for folder, shapes, seed, shard_size in ((TRAIN_DATA, TRAIN_SHAPES, TRAIN_SEED, 128),
+                                             (TEST_DATA, TEST_SHAPES, TEST_SEED, 64)):
+        if (folder / "index.json").is_file():
+            print(f"{folder} exists; kept")
+            continue
+        run_synth(folder, num=shapes, seed=seed, shard_size=shard_size, workers=2)
+        print(f"{shapes} shapes of seed {seed} -> {folder}")
 
 
 def ablation_plan(steps: int) -> dict[str, list[str]]:
@@ -253,8 +260,9 @@ def main() -> None:
         command = commands.add_parser(name)
         command.set_defaults(step=step)
         if name in ("ablations", "all"):
-            command.add_argument("--steps", type=int, default=RECIPE_STEPS,
-                                 help="training steps of every ablation (default: the shipped run's)")
+            command.add_argument("--steps", type=int, default=ABLATION_STEPS,
+                                 help=f"training steps of every ablation (default {ABLATION_STEPS}; "
+                                      f"{RECIPE_STEPS}: the shipped run's)")
     args = parser.parse_args()
     args.step(args)
 
