@@ -19,13 +19,11 @@ from dataclasses import replace
 
 import torch
 from harness import load_average, machine
-from torchmetrics import MeanMetric
 
 from rig_lightning.data import EvalStream, ExampleConfig, resolve_datasets
+from rig_lightning.evaluate import EvalOptions, Evaluation
 from rig_lightning.export import load_model, resolve_model_path
-from rig_lightning.metrics import SkeletonMetrics
 from rig_lightning.model import RigAnything
-from rig_lightning.training import unpad
 
 SHOWN = ("iou", "precision", "recall", "cd_j2j", "cd_b2b")
 
@@ -41,7 +39,7 @@ def score(model: RigAnything, data: str, samples: int, seed: int) -> dict[str, f
     """Skeleton metrics, mean generated joints, and joint-head milliseconds per generated joint."""
     config = ExampleConfig(model.config.num_points, model.config.max_joints)
     stream = EvalStream("test", resolve_datasets(data, "test"), config, 8, seed)
-    skeleton, joints = SkeletonMetrics(), MeanMetric()
+    evaluation = Evaluation(model, EvalOptions(samples=samples, seed=seed))
     head, head_seconds, head_calls = model.joint_head, [0.0], [0]
     sample = head.sample
 
@@ -55,17 +53,12 @@ def score(model: RigAnything, data: str, samples: int, seed: int) -> dict[str, f
     head.sample = timed_sample  # an instance attribute: only this model copy is timed
     with torch.inference_mode():
         for index, batch in enumerate(stream):
-            generator = torch.Generator().manual_seed(seed + index)  # as `evaluate` seeds a batch
-            predicted = model.generate(batch["points"], batch["normals"], num_samples=samples,
-                                       generator=generator)
-            gt_joints, gt_parents, tolerance = zip(*(unpad(batch, i) for i in range(len(predicted))))
-            skeleton.update([s.joints for s in predicted], [s.parents for s in predicted],
-                            gt_joints, gt_parents, tolerance)
-            for s in predicted:
-                joints.update(len(s.joints))
-    values = skeleton.compute()
+            # seeded as `evaluate` seeds a batch; skeleton metrics only (no mesh needed)
+            evaluation.update_skeletons(batch, torch.Generator().manual_seed(seed + index))
+    values = evaluation.skeleton.compute()
     # a head call draws one joint for every sequence of the batch at once
-    return values | {"joints": float(joints.compute()), "head_ms": 1e3 * head_seconds[0] / head_calls[0]}
+    return values | {"joints": float(evaluation.predicted_joints.compute()),
+                     "head_ms": 1e3 * head_seconds[0] / head_calls[0]}
 
 
 def main() -> None:

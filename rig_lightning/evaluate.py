@@ -84,18 +84,10 @@ class Evaluation:
     @torch.no_grad()
     def update(self, batch: dict, generator: torch.Generator, show: int = 0) -> None:
         """Score one batch of the evaluation stream (built with `ExampleConfig(keep_mesh=True)`)."""
-        model, options = self.model, self.options
+        model = self.model
         points, normals = batch["points"], batch["normals"]
-        predicted = model.generate(
-            points, normals, max_joints=options.max_joints or model.config.max_joints,
-            temperature=options.temperature, num_samples=options.samples, generator=generator,
-        )
-        gt_joints, gt_parents, tolerance = zip(*(unpad(batch, i) for i in range(len(points))))
-        for skeleton, joints in zip(predicted, gt_joints):
-            self.predicted_joints.update(len(skeleton.joints))
-            self.joint_count_error.update(abs(len(skeleton.joints) - len(joints)))
-        self.skeleton.update([s.joints for s in predicted], [s.parents for s in predicted],
-                             gt_joints, gt_parents, tolerance)
+        predicted = self.update_skeletons(batch, generator)
+        gt_joints, gt_parents = zip(*(unpad(batch, i)[:2] for i in range(len(points))))
         self.connectivity.update(model.predict_parents(points, normals, list(gt_joints)), gt_joints, gt_parents)
         weights = [
             skin_vertices(model, points[i], normals[i], Skeleton(gt_joints[i], gt_parents[i]), vertices,
@@ -105,6 +97,23 @@ class Evaluation:
         self.skinning.update([torch.from_numpy(w) for w in weights], batch["mesh_skin"])
         for i in range(min(show, len(points))):
             self.shown.append((batch["__key__"][i], points[i].numpy(), predicted[i], gt_joints[i], gt_parents[i]))
+
+    @torch.no_grad()
+    def update_skeletons(self, batch: dict, generator: torch.Generator) -> list[Skeleton]:
+        """Generate the batch's skeletons and update the skeleton metrics and joint counts alone
+        (no mesh needed); returns the generated skeletons."""
+        model, options = self.model, self.options
+        predicted = model.generate(
+            batch["points"], batch["normals"], max_joints=options.max_joints or model.config.max_joints,
+            temperature=options.temperature, num_samples=options.samples, generator=generator,
+        )
+        gt_joints, gt_parents, tolerance = zip(*(unpad(batch, i) for i in range(len(predicted))))
+        for skeleton, joints in zip(predicted, gt_joints):
+            self.predicted_joints.update(len(skeleton.joints))
+            self.joint_count_error.update(abs(len(skeleton.joints) - len(joints)))
+        self.skeleton.update([s.joints for s in predicted], [s.parents for s in predicted],
+                             gt_joints, gt_parents, tolerance)
+        return predicted
 
     def compute(self) -> dict[str, float]:
         """Averages of every group; `num_shapes` is all shapes seen (the skeleton group's)."""

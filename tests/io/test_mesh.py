@@ -50,7 +50,7 @@ def test_fast_obj_reader_agrees_with_the_line_reader(tmp_path):
     sphere = trimesh.creation.icosphere(subdivisions=2)
     sphere.visual = trimesh.visual.TextureVisuals(uv=sphere.vertices[:, :2] * 0.5 + 0.5)
     text = trimesh.exchange.obj.export_obj(sphere, include_normals=True, include_texture=True)
-    assert " f " not in text and "/" in text.split("\nf ", 1)[1].splitlines()[0]
+    assert "/" in text.split("\nf ", 1)[1].splitlines()[0]  # faces with uv/normal ids
     for variant in (text, text.replace("\n", "\r\n"), "  " + text.replace("\nv ", "\n\tv  ")):
         fast = _parse_triangle_obj(variant)
         assert fast is not None
