@@ -57,6 +57,8 @@ class RigAnythingConfig:
     sampling_steps: int = 50  # respaced steps used for sampling
     diffusion_batch_mul: int = 4  # noise copies of every target joint per training step
     diffusion_target: DiffusionTarget = "eps"  # what the head predicts: the noise (MAR) or v
+    joint_anchor: bool = False  # the head predicts the joint's offset from an attention-weighted
+    #                             mean of the input points (`JointAnchor`; off: absolute, as the paper)
 
     def __post_init__(self) -> None:
         if self.width % self.heads:

@@ -1,7 +1,8 @@
 """Autoregressive skeleton generation: one joint per step, shape prefix computed once.
 
 Each step k, for every sequence of the batch at once:
-1. the joint head samples j_k from the context Z_k;
+1. the joint head samples j_k from the context Z_k (as an offset from the joint anchor when the
+   config has one: `RigAnything.sample_joint`);
 2. k = 0: j_k is the root. k > 0: the fusing module gives Z'_k and the connectivity module scores
    the k earlier joints and "self"; the argmax is the parent, and "self" means stop (j_k is
    dropped). Before `min_joints` joints exist, "self" is not allowed;
@@ -42,13 +43,17 @@ class Skeleton:
 
 
 class _CachedContext:
-    """Contexts from a KV cache: the shape prefix once, then one decode per new token."""
+    """Contexts from a KV cache: the shape prefix once, then one decode per new token.
+
+    `shape` holds the (n, L, d) shape features of every sequence (the joint anchor reads them).
+    """
 
     def __init__(self, model, shape_tokens: Tensor, repeats: int, max_len: int):
         tf = model.transformer
         self.transformer = tf
         self.caches = tf.new_caches(len(shape_tokens), max_len, shape_tokens)
-        tf.prefill(shape_tokens, self.caches)  # one prefill per shape, shared by its samples
+        # one prefill per shape, shared by its samples
+        self.shape = tf.prefill(shape_tokens, self.caches).repeat_interleave(repeats, dim=0)
         for cache in self.caches:
             cache.repeat_interleave(repeats)
         self.bos = model.bos.expand(len(shape_tokens) * repeats, 1, -1)
@@ -69,6 +74,8 @@ class _RecomputedContext:
         self.tokens = [shape_tokens.repeat_interleave(repeats, dim=0)]
         self.num_shape = shape_tokens.shape[1]
         self.bos = model.bos.expand(len(self.tokens[0]), 1, -1)
+        # shape tokens see no skeleton token: their outputs are those of the shape tokens alone
+        self.shape = self.transformer(self.tokens[0], hybrid_mask(self.num_shape, 0, shape_tokens.device))
 
     def start(self) -> Tensor:
         return self.step(self.bos)
@@ -104,7 +111,8 @@ def generate(model, points: Tensor, normals: Tensor | None, *, max_joints: int =
     ctx = context_cls(model, shape_tokens, num_samples, shape_tokens.shape[1] + max_joints)
     n = len(shape_tokens) * num_samples
     min_count = torch.full((n,), min_joints, dtype=torch.long, device=points.device)
-    skeletons = _autoregress(model, ctx, max_joints, min_count, temperature, generator)
+    skeletons = _autoregress(model, ctx, points.repeat_interleave(num_samples, dim=0), max_joints,
+                             min_count, temperature, generator)
     groups = [skeletons[b * num_samples : (b + 1) * num_samples] for b in range(n // num_samples)]
     if return_all:
         return groups
@@ -130,15 +138,16 @@ def predict_parents(model, points: Tensor, normals: Tensor | None,
         given[b, : len(j)] = j.to(points)
     shape_tokens = model.shape_tokenizer(points, normals)  # (B, L, d)
     ctx = _CachedContext(model, shape_tokens, 1, shape_tokens.shape[1] + kmax)
-    skeletons = _autoregress(model, ctx, kmax, counts, 1.0, None, given=given)
+    skeletons = _autoregress(model, ctx, points, kmax, counts, 1.0, None, given=given)
     return [s.parents for s in skeletons]
 
 
-def _autoregress(model, ctx, max_joints: int, min_count: Tensor, temperature: float,
-                 generator: torch.Generator | None, given: Tensor | None = None) -> list[Skeleton]:
+def _autoregress(model, ctx, points: Tensor, max_joints: int, min_count: Tensor,
+                 temperature: float, generator: torch.Generator | None,
+                 given: Tensor | None = None) -> list[Skeleton]:
     """The generation loop for n = len(min_count) sequences; see the module docstring.
 
-    min_count (n,): the stop is not allowed before that many joints exist. given (n, K, 3):
+    points (n, L, 3): each sequence's input points (for the joint anchor). min_count (n,): the stop is not allowed before that many joints exist. given (n, K, 3):
     joints to use instead of sampling; a sequence then ends after exactly min_count joints.
     """
     n, device = len(min_count), min_count.device
@@ -155,7 +164,7 @@ def _autoregress(model, ctx, max_joints: int, min_count: Tensor, temperature: fl
     z = ctx.start()  # (n, d) = Z_0
     for k in range(max_joints):
         if given is None:
-            j = model.joint_head.sample(z, temperature, generator)  # (n, 3)
+            j = model.sample_joint(z, ctx.shape, points, temperature, generator)  # (n, 3)
         else:
             j = given[:, k]
             alive &= k < min_count  # a given skeleton ends after its own joints

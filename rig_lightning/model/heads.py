@@ -1,7 +1,10 @@
-"""Heads on top of the transformer: pairwise scorers (connectivity C, skinning G) and the
-deterministic next-joint regressor (the "l2" ablation of the diffusion head)."""
+"""Heads on top of the transformer: pairwise scorers (connectivity C, skinning G), the
+deterministic next-joint regressor (the "l2" ablation of the diffusion head) and the joint
+anchor that both joint heads can predict offsets from."""
 
 from __future__ import annotations
+
+import math
 
 import torch.nn.functional as F
 from torch import Tensor, nn
@@ -43,3 +46,27 @@ class L2JointHead(nn.Module):
 
     def sample(self, context: Tensor, temperature: float = 1.0, generator=None) -> Tensor:
         return self.mlp(context) / self.joint_scale
+
+
+class JointAnchor(nn.Module):
+    """A point to predict the next joint from: the mean of the input points weighted by a
+    softmax of context-to-shape-feature scores.
+
+    A joint sits inside the shape, near the middle of the surface around it, so a weighted mean
+    of the surface points nearby is already close to it: choosing *where* is then an attention
+    pattern over the shape features, which the transformer forms quickly, instead of absolute
+    coordinates written into the context (docs/learning_speed.md measures the difference). The
+    joint head models the offset of the joint from its anchor; the anchor is a convex
+    combination of the points, so it lies in their bounding box.
+    """
+
+    def __init__(self, width: int):
+        super().__init__()
+        self.query = nn.Linear(width, width)
+        self.key = nn.Linear(width, width, bias=False)
+
+    def forward(self, context: Tensor, shape: Tensor, points: Tensor) -> Tensor:
+        """(B, N, d) contexts, (B, L, d) shape features, (B, L, 3) points -> (B, N, 3) anchors."""
+        scores = self.query(context) @ self.key(shape).transpose(1, 2)  # (B, N, L)
+        weights = (scores.float() / math.sqrt(context.shape[-1])).softmax(-1)
+        return weights.to(points.dtype) @ points

@@ -11,6 +11,8 @@ Sequence and indexing (0-based joints k = 0..K-1 in BFS order, joint 0 is the ro
 - The output at T_i (= Z_{i+1}) is also joint i's skeleton feature ("key"): the candidates for
   joint k's parent are the keys of joints i < k, and the skinning module G scores every shape
   feature against every key.
+- Joint anchor (`joint_anchor`, off in the paper preset): the joint head's target is then j_k
+  minus an attention-weighted mean of the input points read by Z_k (`JointAnchor`).
 - End of skeleton: after the last joint, step K is supervised too. Its joint target is
   `END_JOINT`, a point outside the box of every shape, and its connectivity target is "self",
   the extra candidate whose key is the learned `stop_key`: a joint whose parent is itself ends
@@ -32,7 +34,7 @@ from . import generation
 from .config import RigAnythingConfig
 from .diffusion import DiffusionJointHead
 from .generation import Skeleton
-from .heads import L2JointHead, PairScorer
+from .heads import JointAnchor, L2JointHead, PairScorer
 from .layers import mlp
 from .tokenizers import ShapeTokenizer, SkeletonTokenizer
 from .transformer import Transformer, hybrid_mask
@@ -41,6 +43,7 @@ END_JOINT = (0.75, 0.75, 0.75)  # joint target of the end step; shapes lie in [-
 _MASKED = -1e4  # logit of a masked candidate: softmax gives it exactly 0 in float32
 _QUERY_CHUNK = 4096  # query tokens per transformer pass in `skinning` (bounds memory)
 _PAIR_BUDGET = 1 << 25  # elements of the (B, Q, K, hidden) tensor of one skinning chunk
+_ANCHORED_CLIP = 2.0  # metric units: an offset from an anchor in the box to END_JOINT is < 1.25
 
 
 class RigAnything(nn.Module):
@@ -59,9 +62,11 @@ class RigAnything(nn.Module):
             self.joint_head = DiffusionJointHead(
                 c.width, c.head_width, c.head_depth, c.joint_scale,
                 c.diffusion_steps, c.sampling_steps, c.diffusion_batch_mul, c.diffusion_target,
+                clip=_ANCHORED_CLIP if c.joint_anchor else 1.0,
             )
         else:
             self.joint_head = L2JointHead(c.width, c.head_width, c.head_depth, c.joint_scale)
+        self.anchor = JointAnchor(c.width) if c.joint_anchor else None
         self.fuse = mlp(3 * c.width, c.fuse_hidden, c.width)  # F
         self.connect = PairScorer(c.width, c.pair_hidden)  # C
         self.stop_key = nn.Parameter(torch.zeros(c.width))  # key of the "self" (stop) candidate
@@ -110,6 +115,20 @@ class RigAnything(nn.Module):
         pos = tok.pos(index).expand_as(context)
         return self.fuse(torch.cat([context, tok.embed_joint(joints), pos], dim=-1))
 
+    def joint_origin(self, context: Tensor, shape: Tensor, points: Tensor) -> Tensor:
+        """What the joint head's output is relative to, (B, N, 3) for (B, N, d) contexts: the
+        `JointAnchor` of (B, L, d) shape features and (B, L, 3) points, or the origin."""
+        if self.anchor is None:
+            return context.new_zeros(*context.shape[:-1], 3)
+        return self.anchor(context, shape, points)
+
+    def sample_joint(self, context: Tensor, shape: Tensor, points: Tensor, temperature: float,
+                     generator: torch.Generator | None) -> Tensor:
+        """One joint (n, 3) per (n, d) context, given the (n, L, d) shape features and (n, L, 3)
+        points of its sequence."""
+        offset = self.joint_head.sample(context, temperature, generator)  # (n, 3)
+        return offset + self.joint_origin(context[:, None], shape, points)[:, 0]
+
     def connect_logits(self, fused: Tensor, keys: Tensor) -> Tensor:
         """(B, N, d) fused contexts, (B, M, d) joint keys -> (B, N, M + 1) logits; the last
         column is "self" (stop)."""
@@ -141,7 +160,8 @@ class RigAnything(nn.Module):
         # joint k for k < K; the end step's target is END_JOINT
         end = joints.new_tensor(END_JOINT)
         target = torch.where(real[..., None], F.pad(joints, (0, 0, 0, 1)), end)
-        joint_loss = self.joint_head.loss(out[has_target], target[has_target])
+        offset = target - self.joint_origin(out, shape, points)  # (B, kmax+1, 3)
+        joint_loss = self.joint_head.loss(out[has_target], offset[has_target])
 
         # connectivity: candidates i < k, plus "self" (column kmax) always
         logits = self.connect_logits(self.fused(out, target, steps), keys)  # (B, kmax+1, kmax+1)

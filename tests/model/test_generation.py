@@ -79,8 +79,9 @@ def test_best_of_samples_is_the_highest_score(tiny):
             assert_valid(skeleton, 1, 8)
 
 
-@pytest.mark.parametrize("overrides", [{"joint_head": "l2"}, {"diffusion_target": "v"}])
-def test_l2_head_v_target_and_no_normals_generate(overrides):
+@pytest.mark.parametrize("overrides", [{"joint_head": "l2"}, {"diffusion_target": "v"},
+                                       {"joint_anchor": True}])
+def test_variants_without_normals_generate_alike_with_and_without_cache(overrides):
     torch.manual_seed(0)
     model = RigAnything.from_preset("tiny", use_normals=False, **overrides).eval()
     batch = random_batch(32, 4, [1] * 2, seed=6)
