@@ -128,3 +128,27 @@ def test_parents_for_given_joints_form_a_tree_of_exactly_those_joints(tiny):
         assert_valid(Skeleton(joints, parents), len(joints), len(joints))
     with pytest.raises(ValueError, match="limit"):
         model.predict_parents(batch["points"][:1], batch["normals"][:1], [torch.zeros(tiny.config.max_joints + 1, 3)])
+
+
+def test_stop_head_ends_each_skeleton_at_its_first_positive_logit():
+    torch.manual_seed(0)
+    model = randomize_head(RigAnything.from_preset("tiny", stop_head=True)).eval()
+    with torch.no_grad():
+        model.stop_head.weight.mul_(20)  # logits of both signs along the sequences
+    batch = random_batch(32, 4, [1] * 8, seed=8)
+    cached = generate(model, batch, max_joints=16, min_joints=2)
+    fresh = generate(model, batch, max_joints=16, min_joints=2, use_kv_cache=False)
+    lengths = set()
+    for i, (a, b) in enumerate(zip(cached, fresh)):
+        assert_valid(a, 2, 16)
+        assert torch.equal(a.parents, b.parents)
+        torch.testing.assert_close(a.joints, b.joints, atol=1e-4, rtol=0)
+        # an independent path: the teacher-forced contexts of the generated skeleton
+        k = len(a.joints)
+        _, out = model.encode(batch["points"][i : i + 1], batch["normals"][i : i + 1],
+                              a.joints[None], a.parents[None])
+        logits = model.stop_logits(out[0])  # (k + 1,): Z_0 .. Z_k
+        assert (logits[2:k] <= 0).all()  # no stop was taken once allowed (from step 2) ...
+        assert k == 16 or logits[k] > 0  # ... until the end, unless the limit came first
+        lengths.add(k)
+    assert len(lengths) > 1

@@ -52,16 +52,17 @@ def test_config_round_trips_through_json_and_rebuilds_the_network(tiny):
 
 @pytest.mark.parametrize("overrides", [{}, {"joint_head": "l2"}, {"use_normals": False},
                                        {"fourier_frequencies": 0}, {"fourier_frequencies": 3},
-                                       {"diffusion_target": "v"}, {"joint_anchor": True}])
+                                       {"diffusion_target": "v"}, {"joint_anchor": True},
+                                       {"stop_head": True}])
 def test_forward_gives_the_losses_and_trains_every_parameter(overrides):
     torch.manual_seed(0)
     model = RigAnything.from_preset("tiny", **overrides)
     batch = random_batch(32, 16, [1, 4, 9], seed=1)
     losses = model(**batch)
-    assert set(losses) == {"joint", "connect", "skinning", "loss"}
+    terms = {"joint", "connect", "skinning"} | ({"stop"} if overrides.get("stop_head") else set())
+    assert set(losses) == terms | {"loss"}
     assert all(v.ndim == 0 and torch.isfinite(v) for v in losses.values())
-    torch.testing.assert_close(losses["loss"], losses["joint"] + losses["connect"] +
-                               losses["skinning"])
+    torch.testing.assert_close(losses["loss"], sum(losses[name] for name in terms))
     losses["loss"].backward()
     missing = [n for n, p in model.named_parameters() if p.grad is None]
     assert not missing
@@ -132,3 +133,17 @@ def test_end_step_joint_target_lies_outside_every_shape():
     expected = F.mse_loss(head.mlp(contexts[0]), target * head.joint_scale)
     torch.testing.assert_close(model(**batch)["joint"], expected)
     assert min(abs(c) for c in END_JOINT) > 0.5  # outside [-0.5, 0.5]^3 on every axis
+
+
+def test_stop_loss_is_the_bce_of_the_end_decision_by_hand():
+    torch.manual_seed(0)
+    model = RigAnything.from_preset("tiny", stop_head=True)
+    bias = 0.7
+    with torch.no_grad():
+        model.stop_head.weight.zero_()
+        model.stop_head.bias.fill_(bias)  # every step's logit is `bias`
+    losses = model(**random_batch(32, 8, [1, 4], seed=3))
+    # asked: shape 0 at step 1 (the end); shape 1 at steps 1, 2, 3 (joints) and 4 (the end)
+    softplus = torch.nn.functional.softplus
+    expected = (2 * softplus(torch.tensor(-bias)) + 3 * softplus(torch.tensor(bias))) / 5
+    torch.testing.assert_close(losses["stop"], expected)
