@@ -59,8 +59,9 @@ class RigAnythingConfig:
     diffusion_target: DiffusionTarget = "eps"  # what the head predicts: the noise (MAR) or v
     joint_anchor: bool = False  # the head predicts the joint's offset from an attention-weighted
     #                             mean of the input points (`JointAnchor`; off: absolute, as the paper)
-    stop_head: bool = False  # the skeleton ends by a yes/no head on Z_k (BCE on every step) instead
-    #                          of an end joint whose parent is "self"
+    remaining_head: bool = False  # the skeleton ends where a head on Z_k counts fewer than 0.5
+    #                               joints still to come, instead of at an end joint whose parent
+    #                               is "self" (the paper's stop)
 
     def __post_init__(self) -> None:
         if self.width % self.heads:

@@ -13,16 +13,18 @@ Sequence and indexing (0-based joints k = 0..K-1 in BFS order, joint 0 is the ro
   feature against every key.
 - Joint anchor (`joint_anchor`, off in the paper preset): the joint head's target is then j_k
   minus an attention-weighted mean of the input points read by Z_k (`JointAnchor`).
-- End of skeleton (`stop_head` off, the default): after the last joint, step K is supervised too. Its joint target is
+- End of skeleton (`remaining_head` off, the default): after the last joint, step K is supervised too. Its joint target is
   `END_JOINT`, a point outside the box of every shape, and its connectivity target is "self",
   the extra candidate whose key is the learned `stop_key`: a joint whose parent is itself ends
   the sequence. The root (step 0) makes no connectivity choice. (An end target at the origin,
   the box centre, collides with real joints: 73% of synthetic shapes have a joint within 0.1 of
   it, and the generated skeletons stopped early; docs/learning_speed.md.)
-- End of skeleton with `stop_head`: a linear head on Z_k says whether joint k exists (BCE on
-  steps 1..K, "end" at step K); the joint head and connectivity see real joints only, and
-  "self" is never chosen. The end is then one clean yes/no per step instead of a rare mode of
-  the joint diffusion that a young head seldom samples (docs/learning_speed.md).
+- End of skeleton with `remaining_head`: a linear head on Z_k predicts log(1 + K - k), the
+  joints still to come (trained with MSE on steps 0..K), and generation stops at the first step
+  k >= 1 where it predicts fewer than 0.5; the joint head and connectivity see real joints only,
+  and "self" is never chosen. Every step then teaches the transformer how much of the skeleton
+  is left, where the paper's stop is one rare mode of the joint diffusion per skeleton that a
+  young head seldom samples (docs/learning_speed.md).
 
 Inputs are in the model input frame = the metric frame (docs/contracts.md): the shape's bounding
 box is centred at the origin with longest side 1. Outputs (joints) are in the same frame.
@@ -71,7 +73,7 @@ class RigAnything(nn.Module):
         else:
             self.joint_head = L2JointHead(c.width, c.head_width, c.head_depth, c.joint_scale)
         self.anchor = JointAnchor(c.width) if c.joint_anchor else None
-        self.stop_head = nn.Linear(c.width, 1) if c.stop_head else None
+        self.remaining_head = nn.Linear(c.width, 1) if c.remaining_head else None
         self.fuse = mlp(3 * c.width, c.fuse_hidden, c.width)  # F
         self.connect = PairScorer(c.width, c.pair_hidden)  # C
         self.stop_key = nn.Parameter(torch.zeros(c.width))  # key of the "self" (stop) candidate
@@ -134,10 +136,10 @@ class RigAnything(nn.Module):
         offset = self.joint_head.sample(context, temperature, generator)  # (n, 3)
         return offset + self.joint_origin(context[:, None], shape, points)[:, 0]
 
-    def stop_logits(self, context: Tensor) -> Tensor:
-        """(..., d) contexts Z_k -> (...) logits of "the skeleton ends before joint k"
-        (`stop_head` only)."""
-        return self.stop_head(context).squeeze(-1)
+    def log_remaining(self, context: Tensor) -> Tensor:
+        """(..., d) contexts Z_k -> (...) predicted log(1 + joints from k on) (`remaining_head`
+        only); generation ends the skeleton where it is below `generation.STOP_BELOW`."""
+        return self.remaining_head(context).squeeze(-1)
 
     def connect_logits(self, fused: Tensor, keys: Tensor) -> Tensor:
         """(B, N, d) fused contexts, (B, M, d) joint keys -> (B, N, M + 1) logits; the last
@@ -154,8 +156,8 @@ class RigAnything(nn.Module):
         joints (B, J, 3) zero padded; parents (B, J) (-1: root, padding); num_joints (B,);
         skin (B, L, J). Returns ``joint`` (eps-MSE, or MSE for the l2 head), ``connect``
         (BCE on the candidate softmax, summed over candidates, averaged over steps),
-        ``skinning`` (weighted cross-entropy averaged over points), with `stop_head` also
-        ``stop`` (BCE of the end decision averaged over steps 1..K), and their sum ``loss``.
+        ``skinning`` (weighted cross-entropy averaged over points), with `remaining_head` also
+        ``remaining`` (MSE of log(1 + joints to come) over steps 0..K), and their sum ``loss``.
 
         The batch is cut to its longest skeleton first (padding beyond it plays no role).
         """
@@ -168,8 +170,8 @@ class RigAnything(nn.Module):
         count = num_joints[:, None]
         real = steps < count  # (B, kmax+1)
         has_target = steps <= count  # K real joints and the end step
-        # the steps the joint head and connectivity learn: with a stop head, real joints only
-        joint_steps = real if self.stop_head is not None else has_target
+        # the steps the joint head and connectivity learn: with a remaining head, real joints only
+        joint_steps = real if self.remaining_head is not None else has_target
         # joint k for k < K; the end step's target is END_JOINT
         end = joints.new_tensor(END_JOINT)
         target = torch.where(real[..., None], F.pad(joints, (0, 0, 0, 1)), end)
@@ -194,11 +196,10 @@ class RigAnything(nn.Module):
         skin_loss = -(skin.float() * skin_logits.log_softmax(-1)).sum(-1).mean()
 
         losses = {"joint": joint_loss, "connect": connect_loss, "skinning": skin_loss}
-        if self.stop_head is not None:
-            # does joint k exist? asked at steps 1..K (a skeleton has at least its root)
-            asked = has_target & (steps >= 1)
-            losses["stop"] = F.binary_cross_entropy_with_logits(
-                self.stop_logits(out[asked]).float(), (steps == count)[asked].float())
+        if self.remaining_head is not None:
+            to_come = (count - steps).clamp(min=0).float().log1p()  # (B, kmax+1)
+            losses["remaining"] = F.mse_loss(self.log_remaining(out[has_target]).float(),
+                                             to_come[has_target])
         return {**losses, "loss": sum(losses.values())}
 
     # ----------------------------------------------------------------------------------------

@@ -6,6 +6,7 @@ import pytest
 import torch
 
 from rig_lightning.model import RigAnything, Skeleton
+from rig_lightning.model.generation import STOP_BELOW
 
 from .model_helpers import random_batch, randomize_head
 
@@ -130,11 +131,11 @@ def test_parents_for_given_joints_form_a_tree_of_exactly_those_joints(tiny):
         model.predict_parents(batch["points"][:1], batch["normals"][:1], [torch.zeros(tiny.config.max_joints + 1, 3)])
 
 
-def test_stop_head_ends_each_skeleton_at_its_first_positive_logit():
+def test_remaining_head_ends_each_skeleton_where_fewer_than_half_a_joint_is_left():
     torch.manual_seed(0)
-    model = randomize_head(RigAnything.from_preset("tiny", stop_head=True)).eval()
+    model = randomize_head(RigAnything.from_preset("tiny", remaining_head=True)).eval()
     with torch.no_grad():
-        model.stop_head.weight.mul_(20)  # logits of both signs along the sequences
+        model.remaining_head.weight.mul_(20)  # predictions on both sides of the threshold
     batch = random_batch(32, 4, [1] * 8, seed=8)
     cached = generate(model, batch, max_joints=16, min_joints=2)
     fresh = generate(model, batch, max_joints=16, min_joints=2, use_kv_cache=False)
@@ -147,8 +148,8 @@ def test_stop_head_ends_each_skeleton_at_its_first_positive_logit():
         k = len(a.joints)
         _, out = model.encode(batch["points"][i : i + 1], batch["normals"][i : i + 1],
                               a.joints[None], a.parents[None])
-        logits = model.stop_logits(out[0])  # (k + 1,): Z_0 .. Z_k
-        assert (logits[2:k] <= 0).all()  # no stop was taken once allowed (from step 2) ...
-        assert k == 16 or logits[k] > 0  # ... until the end, unless the limit came first
+        left = model.log_remaining(out[0])  # (k + 1,): at Z_0 .. Z_k
+        assert (left[2:k] >= STOP_BELOW).all()  # no stop once allowed (from step 2) ...
+        assert k == 16 or left[k] < STOP_BELOW  # ... until the end, unless the limit came first
         lengths.add(k)
     assert len(lengths) > 1

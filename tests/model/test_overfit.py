@@ -10,7 +10,7 @@ from rig_lightning.model import RigAnything
 from .model_helpers import stick_rig
 
 
-@pytest.mark.parametrize("overrides", [{}, {"joint_anchor": True, "stop_head": True}])
+@pytest.mark.parametrize("overrides", [{}, {"joint_anchor": True, "remaining_head": True}])
 def test_tiny_model_reproduces_an_overfitted_rig(overrides):
     torch.manual_seed(0)
     model = RigAnything.from_preset("tiny", diffusion_batch_mul=16, **overrides)
