@@ -59,9 +59,6 @@ class RigAnythingConfig:
     diffusion_target: DiffusionTarget = "eps"  # what the head predicts: the noise (MAR) or v
     joint_anchor: bool = False  # the head predicts the joint's offset from an attention-weighted
     #                             mean of the input points (`JointAnchor`; off: absolute, as the paper)
-    remaining_head: bool = False  # the skeleton ends where a head on Z_k counts fewer than 0.5
-    #                               joints still to come, instead of at an end joint whose parent
-    #                               is "self" (the paper's stop)
 
     def __post_init__(self) -> None:
         if self.width % self.heads:

@@ -5,9 +5,7 @@ Each step k, for every sequence of the batch at once:
    config has one: `RigAnything.sample_joint`);
 2. k = 0: j_k is the root. k > 0: the fusing module gives Z'_k and the connectivity module scores
    the k earlier joints and "self"; the argmax is the parent, and "self" means stop (j_k is
-   dropped). With `remaining_head`, the sequence stops instead when Z_k's predicted count of
-   joints still to come is below 0.5, and "self" is never chosen. Before `min_joints` joints
-   exist, no stop is allowed;
+   dropped). Before `min_joints` joints exist, "self" is not allowed;
 3. the new joint is tokenized (root: with itself as parent) and run through the transformer,
    which gives its key and the next context Z_{k+1}.
 
@@ -23,15 +21,12 @@ after it.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import torch
 from torch import Tensor
 
 from .transformer import hybrid_mask
-
-STOP_BELOW = math.log(1.5)  # a predicted log(1 + joints to come) below this: fewer than 0.5 left
 
 
 @dataclass
@@ -165,7 +160,6 @@ def _autoregress(model, ctx, points: Tensor, max_joints: int, min_count: Tensor,
     alive = torch.ones(n, dtype=torch.bool, device=device)
     log_prob = joints.new_zeros(n)  # sum of log q over the choices made
     choices = joints.new_zeros(n)
-    counts_remaining = model.remaining_head is not None
 
     z = ctx.start()  # (n, d) = Z_0
     for k in range(max_joints):
@@ -175,17 +169,12 @@ def _autoregress(model, ctx, points: Tensor, max_joints: int, min_count: Tensor,
             j = given[:, k]
             alive &= k < min_count  # a given skeleton ends after its own joints
         index = torch.full((1,), k, dtype=torch.long, device=device)
-        if counts_remaining and k > 0:
-            alive &= (k < min_count) | (model.log_remaining(z) >= STOP_BELOW)
         if k == 0:
             parent = torch.full((n,), -1, dtype=torch.long, device=device)
         else:
             fused = model.fused(z[:, None], j[:, None], index)  # (n, 1, d)
             logits = model.connect_logits(fused, keys[:, :k])[:, 0].float()  # (n, k + 1)
-            if counts_remaining:
-                logits[:, k] = float("-inf")  # the remaining head decides the end
-            else:
-                logits[:, k] = logits[:, k].masked_fill(k < min_count, float("-inf"))  # no stop yet
+            logits[:, k] = logits[:, k].masked_fill(k < min_count, float("-inf"))  # no stop yet
             log_q = logits.log_softmax(-1)
             parent = log_q.argmax(-1)  # == k: "self", i.e. stop
             log_prob += torch.where(alive, log_q[rows, parent], 0.0)

@@ -13,18 +13,12 @@ Sequence and indexing (0-based joints k = 0..K-1 in BFS order, joint 0 is the ro
   feature against every key.
 - Joint anchor (`joint_anchor`, off in the paper preset): the joint head's target is then j_k
   minus an attention-weighted mean of the input points read by Z_k (`JointAnchor`).
-- End of skeleton (`remaining_head` off, the default): after the last joint, step K is supervised too. Its joint target is
+- End of skeleton: after the last joint, step K is supervised too. Its joint target is
   `END_JOINT`, a point outside the box of every shape, and its connectivity target is "self",
   the extra candidate whose key is the learned `stop_key`: a joint whose parent is itself ends
   the sequence. The root (step 0) makes no connectivity choice. (An end target at the origin,
   the box centre, collides with real joints: 73% of synthetic shapes have a joint within 0.1 of
   it, and the generated skeletons stopped early; docs/learning_speed.md.)
-- End of skeleton with `remaining_head`: a linear head on Z_k predicts log(1 + K - k), the
-  joints still to come (trained with MSE on steps 0..K), and generation stops at the first step
-  k >= 1 where it predicts fewer than 0.5; the joint head and connectivity see real joints only,
-  and "self" is never chosen. Every step then teaches the transformer how much of the skeleton
-  is left, where the paper's stop is one rare mode of the joint diffusion per skeleton that a
-  young head seldom samples (docs/learning_speed.md).
 
 Inputs are in the model input frame = the metric frame (docs/contracts.md): the shape's bounding
 box is centred at the origin with longest side 1. Outputs (joints) are in the same frame.
@@ -73,7 +67,6 @@ class RigAnything(nn.Module):
         else:
             self.joint_head = L2JointHead(c.width, c.head_width, c.head_depth, c.joint_scale)
         self.anchor = JointAnchor(c.width) if c.joint_anchor else None
-        self.remaining_head = nn.Linear(c.width, 1) if c.remaining_head else None
         self.fuse = mlp(3 * c.width, c.fuse_hidden, c.width)  # F
         self.connect = PairScorer(c.width, c.pair_hidden)  # C
         self.stop_key = nn.Parameter(torch.zeros(c.width))  # key of the "self" (stop) candidate
@@ -136,11 +129,6 @@ class RigAnything(nn.Module):
         offset = self.joint_head.sample(context, temperature, generator)  # (n, 3)
         return offset + self.joint_origin(context[:, None], shape, points)[:, 0]
 
-    def log_remaining(self, context: Tensor) -> Tensor:
-        """(..., d) contexts Z_k -> (...) predicted log(1 + joints from k on) (`remaining_head`
-        only); generation ends the skeleton where it is below `generation.STOP_BELOW`."""
-        return self.remaining_head(context).squeeze(-1)
-
     def connect_logits(self, fused: Tensor, keys: Tensor) -> Tensor:
         """(B, N, d) fused contexts, (B, M, d) joint keys -> (B, N, M + 1) logits; the last
         column is "self" (stop)."""
@@ -156,8 +144,7 @@ class RigAnything(nn.Module):
         joints (B, J, 3) zero padded; parents (B, J) (-1: root, padding); num_joints (B,);
         skin (B, L, J). Returns ``joint`` (eps-MSE, or MSE for the l2 head), ``connect``
         (BCE on the candidate softmax, summed over candidates, averaged over steps),
-        ``skinning`` (weighted cross-entropy averaged over points), with `remaining_head` also
-        ``remaining`` (MSE of log(1 + joints to come) over steps 0..K), and their sum ``loss``.
+        ``skinning`` (weighted cross-entropy averaged over points) and their sum ``loss``.
 
         The batch is cut to its longest skeleton first (padding beyond it plays no role).
         """
@@ -168,20 +155,18 @@ class RigAnything(nn.Module):
 
         steps = torch.arange(kmax + 1, device=out.device)  # context index k of out[:, k]
         count = num_joints[:, None]
-        real = steps < count  # (B, kmax+1)
-        has_target = steps <= count  # K real joints and the end step
-        # the steps the joint head and connectivity learn: with a remaining head, real joints only
-        joint_steps = real if self.remaining_head is not None else has_target
+        has_target = steps <= count  # (B, kmax+1): K real joints and the end step
+        real = steps < count
         # joint k for k < K; the end step's target is END_JOINT
         end = joints.new_tensor(END_JOINT)
         target = torch.where(real[..., None], F.pad(joints, (0, 0, 0, 1)), end)
         offset = target - self.joint_origin(out, shape, points)  # (B, kmax+1, 3)
-        joint_loss = self.joint_head.loss(out[joint_steps], offset[joint_steps])
+        joint_loss = self.joint_head.loss(out[has_target], offset[has_target])
 
         # connectivity: candidates i < k, plus "self" (column kmax) always
         logits = self.connect_logits(self.fused(out, target, steps), keys)  # (B, kmax+1, kmax+1)
         cand = (steps[None, :] < steps[:, None]) | (steps[None, :] == kmax)  # (k, i)
-        decides = joint_steps & (steps >= 1)  # the root makes no choice
+        decides = has_target & (steps >= 1)  # the root makes no choice
         label = torch.where(real & decides, F.pad(parents, (0, 1)), kmax)  # self at the end step
         logits = logits.float().masked_fill(~cand, _MASKED)
         log_q = logits.log_softmax(-1)
@@ -195,12 +180,8 @@ class RigAnything(nn.Module):
         skin_logits = skin_logits.masked_fill(~real[:, None, :kmax], _MASKED)
         skin_loss = -(skin.float() * skin_logits.log_softmax(-1)).sum(-1).mean()
 
-        losses = {"joint": joint_loss, "connect": connect_loss, "skinning": skin_loss}
-        if self.remaining_head is not None:
-            to_come = (count - steps).clamp(min=0).float().log1p()  # (B, kmax+1)
-            losses["remaining"] = F.mse_loss(self.log_remaining(out[has_target]).float(),
-                                             to_come[has_target])
-        return {**losses, "loss": sum(losses.values())}
+        total = joint_loss + connect_loss + skin_loss
+        return {"joint": joint_loss, "connect": connect_loss, "skinning": skin_loss, "loss": total}
 
     # ----------------------------------------------------------------------------------------
     # inference

@@ -6,7 +6,6 @@ import pytest
 import torch
 
 from rig_lightning.model import RigAnything, Skeleton
-from rig_lightning.model.generation import STOP_BELOW
 
 from .model_helpers import random_batch, randomize_head
 
@@ -129,27 +128,3 @@ def test_parents_for_given_joints_form_a_tree_of_exactly_those_joints(tiny):
         assert_valid(Skeleton(joints, parents), len(joints), len(joints))
     with pytest.raises(ValueError, match="limit"):
         model.predict_parents(batch["points"][:1], batch["normals"][:1], [torch.zeros(tiny.config.max_joints + 1, 3)])
-
-
-def test_remaining_head_ends_each_skeleton_where_fewer_than_half_a_joint_is_left():
-    torch.manual_seed(0)
-    model = randomize_head(RigAnything.from_preset("tiny", remaining_head=True)).eval()
-    with torch.no_grad():
-        model.remaining_head.weight.mul_(20)  # predictions on both sides of the threshold
-    batch = random_batch(32, 4, [1] * 8, seed=8)
-    cached = generate(model, batch, max_joints=16, min_joints=2)
-    fresh = generate(model, batch, max_joints=16, min_joints=2, use_kv_cache=False)
-    lengths = set()
-    for i, (a, b) in enumerate(zip(cached, fresh)):
-        assert_valid(a, 2, 16)
-        assert torch.equal(a.parents, b.parents)
-        torch.testing.assert_close(a.joints, b.joints, atol=1e-4, rtol=0)
-        # an independent path: the teacher-forced contexts of the generated skeleton
-        k = len(a.joints)
-        _, out = model.encode(batch["points"][i : i + 1], batch["normals"][i : i + 1],
-                              a.joints[None], a.parents[None])
-        left = model.log_remaining(out[0])  # (k + 1,): at Z_0 .. Z_k
-        assert (left[2:k] >= STOP_BELOW).all()  # no stop once allowed (from step 2) ...
-        assert k == 16 or left[k] < STOP_BELOW  # ... until the end, unless the limit came first
-        lengths.add(k)
-    assert len(lengths) > 1

@@ -52,17 +52,16 @@ def test_config_round_trips_through_json_and_rebuilds_the_network(tiny):
 
 @pytest.mark.parametrize("overrides", [{}, {"joint_head": "l2"}, {"use_normals": False},
                                        {"fourier_frequencies": 0}, {"fourier_frequencies": 3},
-                                       {"diffusion_target": "v"}, {"joint_anchor": True},
-                                       {"remaining_head": True}])
+                                       {"diffusion_target": "v"}, {"joint_anchor": True}])
 def test_forward_gives_the_losses_and_trains_every_parameter(overrides):
     torch.manual_seed(0)
     model = RigAnything.from_preset("tiny", **overrides)
     batch = random_batch(32, 16, [1, 4, 9], seed=1)
     losses = model(**batch)
-    terms = {"joint", "connect", "skinning"} | ({"remaining"} if overrides.get("remaining_head") else set())
-    assert set(losses) == terms | {"loss"}
+    assert set(losses) == {"joint", "connect", "skinning", "loss"}
     assert all(v.ndim == 0 and torch.isfinite(v) for v in losses.values())
-    torch.testing.assert_close(losses["loss"], sum(losses[name] for name in terms))
+    torch.testing.assert_close(losses["loss"], losses["joint"] + losses["connect"] +
+                               losses["skinning"])
     losses["loss"].backward()
     missing = [n for n, p in model.named_parameters() if p.grad is None]
     assert not missing
@@ -133,16 +132,3 @@ def test_end_step_joint_target_lies_outside_every_shape():
     expected = F.mse_loss(head.mlp(contexts[0]), target * head.joint_scale)
     torch.testing.assert_close(model(**batch)["joint"], expected)
     assert min(abs(c) for c in END_JOINT) > 0.5  # outside [-0.5, 0.5]^3 on every axis
-
-
-def test_remaining_loss_by_hand():
-    torch.manual_seed(0)
-    model = RigAnything.from_preset("tiny", remaining_head=True)
-    bias = 0.7
-    with torch.no_grad():
-        model.remaining_head.weight.zero_()
-        model.remaining_head.bias.fill_(bias)  # every step predicts `bias`
-    losses = model(**random_batch(32, 8, [1, 4], seed=3))
-    # steps 0..K: shape 0 has 1, 0 joints to come; shape 1 has 4, 3, 2, 1, 0
-    to_come = torch.tensor([1.0, 0, 4, 3, 2, 1, 0]).log1p()
-    torch.testing.assert_close(losses["remaining"], ((bias - to_come) ** 2).mean())
