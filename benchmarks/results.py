@@ -7,8 +7,9 @@
     python benchmarks/results.py report     # the report, from the files `evaluate` wrote
 
 The shipped model (`rig_lightning/assets/model`) was trained by `rig-lightning fit --config
-configs/synthetic_small.yaml` on `rig-data synth --out data/synthetic --num 2000 --seed 1`; its
-training log and config are in results/shipped/. The test split is drawn with seed 99, which no
+configs/synthetic_small.yaml` on `rig-data synth --out data/synthetic --num 2000 --seed 1`,
+before the `small` preset had the joint anchor (so the ablations train the recipe with
+`--model.network.joint_anchor=false`); its training log and config are in results/shipped/. The test split is drawn with seed 99, which no
 training run uses (an asset is drawn from the generator seeded by (seed, index), so no test shape
 is a training shape).
 
@@ -54,6 +55,9 @@ TEST_DATA = ROOT / "data" / "results_test"
 TEST_SHAPES, TEST_SEED = 200, 99
 RECIPE = ROOT / "configs" / "synthetic_small.yaml"
 RECIPE_STEPS = 6000  # the shipped run's trainer.max_steps
+# the shipped model (and so the committed report) predates the joint anchor of the `small`
+# preset: every run of the report trains the recipe as the shipped model was trained
+RECIPE_AS_SHIPPED = ["--model.network.joint_anchor=false"]
 ABLATION_STEPS = 1200  # each ablation run's budget in the committed report (6000: ~2 h each)
 ABLATION_RUNS = ROOT / "runs" / "ablations"
 ABLATION_LOGS = ROOT / "results" / "ablations"  # their CSV logs and configs, kept in git
@@ -109,7 +113,7 @@ def train_ablations(args) -> None:
             keep_log(name)
             continue
         command = [
-            sys.executable, "-m", "rig_lightning", "fit", "--config", str(RECIPE), *options,
+            sys.executable, "-m", "rig_lightning", "fit", "--config", str(RECIPE), *RECIPE_AS_SHIPPED, *options,
             f"--trainer.max_steps={args.steps}", "--trainer.max_time=null",
             "--trainer.enable_progress_bar=false", f"--trainer.default_root_dir={folder}",
             f"--trainer.logger.init_args.save_dir={ABLATION_RUNS}", f"--trainer.logger.init_args.name={name}",

@@ -11,8 +11,9 @@ Presets:
   diffusion head; we use width 256 and 3 AdaLN blocks (MAR's head shape, narrower because our
   target is a 3-vector; its block weights then fit a core's L2 cache, which halves the cost of
   the 50 sampling steps per joint on a CPU: benchmarks/generation.py).
-- ``"small"``: a few million parameters that train usefully on 2 CPU cores; its heads and
-  diffusion settings are the ones docs/learning_speed.md found to learn fastest per CPU minute.
+- ``"small"``: a few million parameters that train usefully on 2 CPU cores; its heads, diffusion
+  settings and joint anchor are the ones docs/learning_speed.md found to learn fastest per CPU
+  minute.
 - ``"tiny"``: for unit tests, runs in milliseconds.
 """
 
@@ -98,6 +99,7 @@ PRESETS: dict[str, RigAnythingConfig] = {
         sampling_steps=20,  # the metrics of 50 in half the head's time (benchmarks/sampling_steps.py)
         diffusion_batch_mul=4,
         diffusion_target="v",  # half the minutes of eps to a given CD-J2J early in training
+        joint_anchor=True,  # docs/learning_speed.md: the CD-J2J of 12 minutes without it in 5
     ),
     "tiny": RigAnythingConfig(
         num_points=64,
