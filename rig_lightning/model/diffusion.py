@@ -198,7 +198,8 @@ class DiffusionJointHead(nn.Module):
         def predict(x, i):
             return self.denoise(x, mods[i])
 
-        x = s.sample(predict, x, temperature, clip=self.clip * self.joint_scale, generator=generator, target=self.target)
+        x = s.sample(predict, x, temperature, clip=self.clip * self.joint_scale,
+                     generator=generator, target=self.target)
         return x / self.joint_scale
 
 

@@ -45,15 +45,16 @@ class Skeleton:
 class _CachedContext:
     """Contexts from a KV cache: the shape prefix once, then one decode per new token.
 
-    `shape` holds the (n, L, d) shape features of every sequence (the joint anchor reads them).
+    `shape` holds the (n, L, d) shape features of every sequence when the model has a joint
+    anchor (which reads them), else None.
     """
 
     def __init__(self, model, shape_tokens: Tensor, repeats: int, max_len: int):
         tf = model.transformer
         self.transformer = tf
         self.caches = tf.new_caches(len(shape_tokens), max_len, shape_tokens)
-        # one prefill per shape, shared by its samples
-        self.shape = tf.prefill(shape_tokens, self.caches).repeat_interleave(repeats, dim=0)
+        shape = tf.prefill(shape_tokens, self.caches)  # one prefill per shape, shared by its samples
+        self.shape = shape.repeat_interleave(repeats, dim=0) if model.anchor is not None else None
         for cache in self.caches:
             cache.repeat_interleave(repeats)
         self.bos = model.bos.expand(len(shape_tokens) * repeats, 1, -1)
@@ -74,8 +75,11 @@ class _RecomputedContext:
         self.tokens = [shape_tokens.repeat_interleave(repeats, dim=0)]
         self.num_shape = shape_tokens.shape[1]
         self.bos = model.bos.expand(len(self.tokens[0]), 1, -1)
-        # shape tokens see no skeleton token: their outputs are those of the shape tokens alone
-        self.shape = self.transformer(self.tokens[0], hybrid_mask(self.num_shape, 0, shape_tokens.device))
+        self.shape = None
+        if model.anchor is not None:
+            # shape tokens see no skeleton token: their outputs are those of the shape tokens alone
+            every_shape_token = hybrid_mask(self.num_shape, 0, shape_tokens.device)
+            self.shape = self.transformer(self.tokens[0], every_shape_token)
 
     def start(self) -> Tensor:
         return self.step(self.bos)
@@ -147,8 +151,9 @@ def _autoregress(model, ctx, points: Tensor, max_joints: int, min_count: Tensor,
                  given: Tensor | None = None) -> list[Skeleton]:
     """The generation loop for n = len(min_count) sequences; see the module docstring.
 
-    points (n, L, 3): each sequence's input points (for the joint anchor). min_count (n,): the stop is not allowed before that many joints exist. given (n, K, 3):
-    joints to use instead of sampling; a sequence then ends after exactly min_count joints.
+    points (n, L, 3): each sequence's input points (for the joint anchor). min_count (n,): the
+    stop is not allowed before that many joints exist. given (n, K, 3): joints to use instead of
+    sampling; a sequence then ends after exactly min_count joints.
     """
     n, device = len(min_count), min_count.device
     rows = torch.arange(n, device=device)

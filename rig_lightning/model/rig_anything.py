@@ -115,17 +115,17 @@ class RigAnything(nn.Module):
         pos = tok.pos(index).expand_as(context)
         return self.fuse(torch.cat([context, tok.embed_joint(joints), pos], dim=-1))
 
-    def joint_origin(self, context: Tensor, shape: Tensor, points: Tensor) -> Tensor:
+    def joint_origin(self, context: Tensor, shape: Tensor | None, points: Tensor) -> Tensor:
         """What the joint head's output is relative to, (B, N, 3) for (B, N, d) contexts: the
         `JointAnchor` of (B, L, d) shape features and (B, L, 3) points, or the origin."""
         if self.anchor is None:
             return context.new_zeros(*context.shape[:-1], 3)
         return self.anchor(context, shape, points)
 
-    def sample_joint(self, context: Tensor, shape: Tensor, points: Tensor, temperature: float,
-                     generator: torch.Generator | None) -> Tensor:
+    def sample_joint(self, context: Tensor, shape: Tensor | None, points: Tensor,
+                     temperature: float, generator: torch.Generator | None) -> Tensor:
         """One joint (n, 3) per (n, d) context, given the (n, L, d) shape features and (n, L, 3)
-        points of its sequence."""
+        points of its sequence (the features may be None without a joint anchor)."""
         offset = self.joint_head.sample(context, temperature, generator)  # (n, 3)
         return offset + self.joint_origin(context[:, None], shape, points)[:, 0]
 
