@@ -9,8 +9,8 @@
 The shipped model (`rig_lightning/assets/model`) was trained by `rig-lightning fit --config
 configs/synthetic_small.yaml` on `rig-data synth --out data/synthetic --num 2000 --seed 1`,
 before the `small` preset had the joint anchor (so the ablations train the recipe with
-`--model.network.joint_anchor=false`); its training log and config are in results/shipped/. The test split is drawn with seed 99, which no
-training run uses (an asset is drawn from the generator seeded by (seed, index), so no test shape
+`--model.network.joint_anchor=false`); its training log and config are in results/shipped/.
+The test split is drawn with seed 99, which no training run uses (an asset is drawn from the generator seeded by (seed, index), so no test shape
 is a training shape).
 
 - `ablations` trains the recipe of the shipped model with one change each (the L2 regression
@@ -113,7 +113,8 @@ def train_ablations(args) -> None:
             keep_log(name)
             continue
         command = [
-            sys.executable, "-m", "rig_lightning", "fit", "--config", str(RECIPE), *RECIPE_AS_SHIPPED, *options,
+            sys.executable, "-m", "rig_lightning", "fit", "--config", str(RECIPE),
+            *RECIPE_AS_SHIPPED, *options,
             f"--trainer.max_steps={args.steps}", "--trainer.max_time=null",
             "--trainer.enable_progress_bar=false", f"--trainer.default_root_dir={folder}",
             f"--trainer.logger.init_args.save_dir={ABLATION_RUNS}", f"--trainer.logger.init_args.name={name}",

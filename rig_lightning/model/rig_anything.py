@@ -126,8 +126,10 @@ class RigAnything(nn.Module):
                      temperature: float, generator: torch.Generator | None) -> Tensor:
         """One joint (n, 3) per (n, d) context, given the (n, L, d) shape features and (n, L, 3)
         points of its sequence (the features may be None without a joint anchor)."""
-        offset = self.joint_head.sample(context, temperature, generator)  # (n, 3)
-        return offset + self.joint_origin(context[:, None], shape, points)[:, 0]
+        joint = self.joint_head.sample(context, temperature, generator)  # (n, 3)
+        if self.anchor is None:  # the head's sample is the joint itself
+            return joint
+        return joint + self.anchor(context[:, None], shape, points)[:, 0]
 
     def connect_logits(self, fused: Tensor, keys: Tensor) -> Tensor:
         """(B, N, d) fused contexts, (B, M, d) joint keys -> (B, N, M + 1) logits; the last
