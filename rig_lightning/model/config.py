@@ -60,6 +60,7 @@ class RigAnythingConfig:
     diffusion_target: DiffusionTarget = "eps"  # what the head predicts: the noise (MAR) or v
     joint_anchor: bool = False  # the head predicts the joint's offset from an attention-weighted
     #                             mean of the input points (`JointAnchor`; off: absolute, as the paper)
+    joint_pointer: bool = False  # PROTOTYPE: sample an input point (or the end), then the offset
 
     def __post_init__(self) -> None:
         if self.width % self.heads:

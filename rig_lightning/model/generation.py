@@ -54,7 +54,7 @@ class _CachedContext:
         self.transformer = tf
         self.caches = tf.new_caches(len(shape_tokens), max_len, shape_tokens)
         shape = tf.prefill(shape_tokens, self.caches)  # one prefill per shape, shared by its samples
-        self.shape = shape.repeat_interleave(repeats, dim=0) if model.anchor is not None else None
+        self.shape = shape.repeat_interleave(repeats, dim=0) if model.anchor is not None or model.pointer is not None else None
         for cache in self.caches:
             cache.repeat_interleave(repeats)
         self.bos = model.bos.expand(len(shape_tokens) * repeats, 1, -1)
@@ -76,7 +76,7 @@ class _RecomputedContext:
         self.num_shape = shape_tokens.shape[1]
         self.bos = model.bos.expand(len(self.tokens[0]), 1, -1)
         self.shape = None
-        if model.anchor is not None:
+        if model.anchor is not None or model.pointer is not None:
             # shape tokens see no skeleton token: their outputs are those of the shape tokens alone
             every_shape_token = hybrid_mask(self.num_shape, 0, shape_tokens.device)
             self.shape = self.transformer(self.tokens[0], every_shape_token)

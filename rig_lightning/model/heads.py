@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import math
 
+import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
@@ -70,3 +71,30 @@ class JointAnchor(nn.Module):
         scores = self.query(context) @ self.key(shape).transpose(1, 2)  # (B, N, L)
         weights = (scores.float() / math.sqrt(context.shape[-1])).softmax(-1)
         return weights.to(points.dtype) @ points
+
+
+class JointPointer(nn.Module):
+    """PROTOTYPE: a categorical over the L input points and "end" for the next joint."""
+
+    def __init__(self, width: int, spread: float = 0.02):
+        super().__init__()
+        self.spread = spread
+        self.query = nn.Linear(width, width)
+        self.key = nn.Linear(width, width, bias=False)
+        self.end_key = nn.Parameter(torch.zeros(width))
+        self.condition = nn.Linear(width, width)
+
+    def logits(self, context: Tensor, shape: Tensor) -> Tensor:
+        """(B, N, d) contexts, (B, L, d) shape features -> (B, N, L + 1); the last is "end"."""
+        keys = torch.cat([self.key(shape), self.end_key.expand(len(shape), 1, -1)], dim=1)
+        return (self.query(context) @ keys.transpose(1, 2)).float() / math.sqrt(context.shape[-1])
+
+    def targets(self, joints: Tensor, real: Tensor, points: Tensor) -> Tensor:
+        """(B, N, L + 1) target distribution: the points nearest each real joint, else "end"."""
+        near = (-torch.cdist(joints.float(), points.float()) / self.spread).softmax(-1)
+        end = real.new_zeros(*real.shape, 1).float()
+        near = torch.cat([near, end], dim=-1)
+        return torch.where(real[..., None], near, F.one_hot(near.new_full(real.shape, near.shape[-1] - 1).long(), near.shape[-1]).float())
+
+    def conditioned(self, context: Tensor, feature: Tensor) -> Tensor:
+        return context + self.condition(feature)

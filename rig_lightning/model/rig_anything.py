@@ -34,7 +34,7 @@ from . import generation
 from .config import RigAnythingConfig
 from .diffusion import DiffusionJointHead
 from .generation import Skeleton
-from .heads import JointAnchor, L2JointHead, PairScorer
+from .heads import JointAnchor, JointPointer, L2JointHead, PairScorer
 from .layers import mlp
 from .tokenizers import ShapeTokenizer, SkeletonTokenizer
 from .transformer import Transformer, hybrid_mask
@@ -62,11 +62,12 @@ class RigAnything(nn.Module):
             self.joint_head = DiffusionJointHead(
                 c.width, c.head_width, c.head_depth, c.joint_scale,
                 c.diffusion_steps, c.sampling_steps, c.diffusion_batch_mul, c.diffusion_target,
-                clip=_ANCHORED_CLIP if c.joint_anchor else 1.0,
+                clip=_ANCHORED_CLIP if c.joint_anchor and not c.joint_pointer else 1.0,
             )
         else:
             self.joint_head = L2JointHead(c.width, c.head_width, c.head_depth, c.joint_scale)
-        self.anchor = JointAnchor(c.width) if c.joint_anchor else None
+        self.pointer = JointPointer(c.width) if c.joint_pointer else None
+        self.anchor = JointAnchor(c.width) if c.joint_anchor and not c.joint_pointer else None
         self.fuse = mlp(3 * c.width, c.fuse_hidden, c.width)  # F
         self.connect = PairScorer(c.width, c.pair_hidden)  # C
         self.stop_key = nn.Parameter(torch.zeros(c.width))  # key of the "self" (stop) candidate
@@ -91,6 +92,8 @@ class RigAnything(nn.Module):
                 nn.init.normal_(module.weight, std=0.02)
         nn.init.normal_(self.bos, std=0.02)
         nn.init.normal_(self.stop_key, std=0.02)
+        if self.pointer is not None:
+            nn.init.normal_(self.pointer.end_key, std=0.02)
         if isinstance(self.joint_head, DiffusionJointHead):
             for layer in self.joint_head.zero_init_layers():
                 nn.init.zeros_(layer.weight)
@@ -126,6 +129,16 @@ class RigAnything(nn.Module):
                      temperature: float, generator: torch.Generator | None) -> Tensor:
         """One joint (n, 3) per (n, d) context, given the (n, L, d) shape features and (n, L, 3)
         points of its sequence (the features may be None without a joint anchor)."""
+        if self.pointer is not None:
+            rows = torch.arange(len(context), device=context.device)
+            logits = self.pointer.logits(context[:, None], shape)[:, 0]  # (n, L + 1)
+            index = torch.multinomial((logits / temperature).softmax(-1), 1, generator=generator)[:, 0]
+            point = index.clamp(max=points.shape[1] - 1)
+            offset = self.joint_head.sample(self.pointer.conditioned(context, shape[rows, point]),
+                                            temperature, generator)
+            joint = points[rows, point] + offset
+            end = joint.new_tensor(END_JOINT).expand_as(joint)
+            return torch.where((index == points.shape[1])[:, None], end, joint)
         joint = self.joint_head.sample(context, temperature, generator)  # (n, 3)
         if self.anchor is None:  # the head's sample is the joint itself
             return joint
@@ -162,8 +175,18 @@ class RigAnything(nn.Module):
         # joint k for k < K; the end step's target is END_JOINT
         end = joints.new_tensor(END_JOINT)
         target = torch.where(real[..., None], F.pad(joints, (0, 0, 0, 1)), end)
-        offset = target - self.joint_origin(out, shape, points)  # (B, kmax+1, 3)
-        joint_loss = self.joint_head.loss(out[has_target], offset[has_target])
+        pointer_loss = None
+        if self.pointer is not None:
+            logits = self.pointer.logits(out, shape)  # (B, kmax+1, L+1)
+            wanted = self.pointer.targets(target, real, points)
+            pointer_loss = -(wanted * logits.log_softmax(-1)).sum(-1)[has_target].mean()
+            batch_row = real.nonzero()[:, 0]
+            point = torch.multinomial(wanted[real][:, :-1], 1)[:, 0]
+            ctx = self.pointer.conditioned(out[real], shape[batch_row, point])
+            joint_loss = self.joint_head.loss(ctx, target[real] - points[batch_row, point])
+        else:
+            offset = target - self.joint_origin(out, shape, points)  # (B, kmax+1, 3)
+            joint_loss = self.joint_head.loss(out[has_target], offset[has_target])
 
         # connectivity: candidates i < k, plus "self" (column kmax) always
         logits = self.connect_logits(self.fused(out, target, steps), keys)  # (B, kmax+1, kmax+1)
@@ -183,7 +206,11 @@ class RigAnything(nn.Module):
         skin_loss = -(skin.float() * skin_logits.log_softmax(-1)).sum(-1).mean()
 
         total = joint_loss + connect_loss + skin_loss
-        return {"joint": joint_loss, "connect": connect_loss, "skinning": skin_loss, "loss": total}
+        losses = {"joint": joint_loss, "connect": connect_loss, "skinning": skin_loss}
+        if pointer_loss is not None:
+            losses["pointer"] = pointer_loss
+            total = total + pointer_loss
+        return {**losses, "loss": total}
 
     # ----------------------------------------------------------------------------------------
     # inference
