@@ -171,7 +171,8 @@ def evaluate(data: str, out: Path, model: str | None = None, samples: int = 1, s
         model: an exported model folder or a .ckpt; default: the model shipped in the package.
         samples: candidate skeletons per shape; the highest mean connectivity log-probability wins.
         seed: seeds the point sampling (with each asset's key) and generation (with the batch index).
-        temperature: noise scale of the joint diffusion sampler.
+        temperature: noise scale of the joint diffusion sampler (and divisor of the joint
+            pointer's logits).
         max_joints: most generated joints; default: the model's limit.
         split: which split of a dataset folder to read.
         batch_size: shapes generated together.

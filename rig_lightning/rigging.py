@@ -263,7 +263,8 @@ def rig(inputs: list[str], out: Path, model: str | None = None, samples: int = 4
         samples: candidate skeletons per mesh; the one with the highest mean log-probability of
             its connectivity choices is kept.
         seed: seeds the surface sampling and the generation of every mesh alike.
-        temperature: noise scale of the joint diffusion sampler.
+        temperature: noise scale of the joint diffusion sampler (and divisor of the joint
+            pointer's logits).
         max_joints: most joints per skeleton (capped at the model's limit).
         min_joints: fewest joints per skeleton (the stop is not allowed before).
         points: surface samples fed to the network; default: the model's num_points.

@@ -19,5 +19,5 @@ network:
   sampling_steps: 20
   diffusion_batch_mul: 4
   diffusion_target: v
-  joint_anchor: true  # predict joints as offsets from attention-weighted means of the points
+  joint_pointer: true  # choose an input point (or the end), then the joint's offset from it
 lr: 1.0e-3  # the small network trains faster at 1e-3 than at 3e-4 (docs/learning_speed.md)

@@ -19,4 +19,4 @@ network:
   sampling_steps: 50
   diffusion_batch_mul: 4
   diffusion_target: eps
-  joint_anchor: false
+  joint_pointer: false

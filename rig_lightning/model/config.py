@@ -12,7 +12,7 @@ Presets:
   target is a 3-vector; its block weights then fit a core's L2 cache, which halves the cost of
   the 50 sampling steps per joint on a CPU: benchmarks/generation.py).
 - ``"small"``: a few million parameters that train usefully on 2 CPU cores; its heads, diffusion
-  settings and joint anchor are the ones docs/learning_speed.md found to learn fastest per CPU
+  settings and joint pointer are the ones docs/learning_speed.md found to learn fastest per CPU
   minute.
 - ``"tiny"``: for unit tests, runs in milliseconds.
 """
@@ -58,9 +58,8 @@ class RigAnythingConfig:
     sampling_steps: int = 50  # respaced steps used for sampling
     diffusion_batch_mul: int = 4  # noise copies of every target joint per training step
     diffusion_target: DiffusionTarget = "eps"  # what the head predicts: the noise (MAR) or v
-    joint_anchor: bool = False  # the head predicts the joint's offset from an attention-weighted
-    #                             mean of the input points (`JointAnchor`; off: absolute, as the paper)
-    joint_pointer: bool = False  # PROTOTYPE: sample an input point (or the end), then the offset
+    joint_pointer: bool = False  # choose an input point (or the end), then the head models the
+    #                              joint's offset from it (`JointPointer`; off: absolute, as the paper)
 
     def __post_init__(self) -> None:
         if self.width % self.heads:
@@ -100,7 +99,7 @@ PRESETS: dict[str, RigAnythingConfig] = {
         sampling_steps=20,  # the metrics of 50 in half the head's time (benchmarks/sampling_steps.py)
         diffusion_batch_mul=4,
         diffusion_target="v",  # half the minutes of eps to a given CD-J2J early in training
-        joint_anchor=True,  # docs/learning_speed.md: the CD-J2J of 12 minutes without it in 5
+        joint_pointer=True,  # docs/learning_speed.md: better than random surface points in 6 minutes
     ),
     "tiny": RigAnythingConfig(
         num_points=64,

@@ -117,13 +117,10 @@ class DiffusionJointHead(nn.Module):
     """
 
     def __init__(self, context_width: int, width: int, depth: int, joint_scale: float,
-                 num_steps: int, num_sampling: int, batch_mul: int, target: str = "eps",
-                 clip: float = 1.0):
-        # target: "eps" or "v" (RigAnythingConfig checks it); clip: the largest |coordinate| of
-        # a predicted x0 in metric units (a joint offset from an anchor can exceed 1)
-        super().__init__()
+                 num_steps: int, num_sampling: int, batch_mul: int, target: str = "eps"):
+        super().__init__()  # target: "eps" or "v" (RigAnythingConfig checks it)
         self.width, self.depth, self.target = width, depth, target
-        self.joint_scale, self.batch_mul, self.clip = joint_scale, batch_mul, clip
+        self.joint_scale, self.batch_mul = joint_scale, batch_mul
         self.schedule = Schedule(num_steps, num_sampling)
         self.time_mlp = nn.Sequential(nn.Linear(width, width), nn.SiLU(), nn.Linear(width, width))
         self.cond_proj = nn.Linear(context_width, width)
@@ -183,8 +180,8 @@ class DiffusionJointHead(nn.Module):
         """Draw one joint (N, 3), metric coordinates, per (N, d) context.
 
         Random numbers, in order: the start noise (N, 3), then one (N, 3) draw per step except
-        the last. Predicted x0 is clipped to +-`clip` metric units (1: twice the model frame's
-        box).
+        the last. Predicted x0 is clipped to +-1 metric unit (twice the model frame's box; an
+        offset from a point of the box to an inner joint is shorter).
         """
         s = self.schedule
         cond = self.cond_proj(context)  # (N, w)
@@ -198,7 +195,7 @@ class DiffusionJointHead(nn.Module):
         def predict(x, i):
             return self.denoise(x, mods[i])
 
-        x = s.sample(predict, x, temperature, clip=self.clip * self.joint_scale,
+        x = s.sample(predict, x, temperature, clip=self.joint_scale,
                      generator=generator, target=self.target)
         return x / self.joint_scale
 

@@ -1,8 +1,8 @@
 """Autoregressive skeleton generation: one joint per step, shape prefix computed once.
 
 Each step k, for every sequence of the batch at once:
-1. the joint head samples j_k from the context Z_k (as an offset from the joint anchor when the
-   config has one: `RigAnything.sample_joint`);
+1. the joint head samples j_k from the context Z_k (as an offset from a point chosen by the
+   joint pointer when the config has one: `RigAnything.sample_joint`);
 2. k = 0: j_k is the root. k > 0: the fusing module gives Z'_k and the connectivity module scores
    the k earlier joints and "self"; the argmax is the parent, and "self" means stop (j_k is
    dropped). Before `min_joints` joints exist, "self" is not allowed;
@@ -46,7 +46,7 @@ class _CachedContext:
     """Contexts from a KV cache: the shape prefix once, then one decode per new token.
 
     `shape` holds the (n, L, d) shape features of every sequence when the model has a joint
-    anchor (which reads them), else None.
+    pointer (which reads them), else None.
     """
 
     def __init__(self, model, shape_tokens: Tensor, repeats: int, max_len: int):
@@ -54,7 +54,7 @@ class _CachedContext:
         self.transformer = tf
         self.caches = tf.new_caches(len(shape_tokens), max_len, shape_tokens)
         shape = tf.prefill(shape_tokens, self.caches)  # one prefill per shape, shared by its samples
-        self.shape = shape.repeat_interleave(repeats, dim=0) if model.anchor is not None or model.pointer is not None else None
+        self.shape = shape.repeat_interleave(repeats, dim=0) if model.pointer is not None else None
         for cache in self.caches:
             cache.repeat_interleave(repeats)
         self.bos = model.bos.expand(len(shape_tokens) * repeats, 1, -1)
@@ -76,7 +76,7 @@ class _RecomputedContext:
         self.num_shape = shape_tokens.shape[1]
         self.bos = model.bos.expand(len(self.tokens[0]), 1, -1)
         self.shape = None
-        if model.anchor is not None or model.pointer is not None:
+        if model.pointer is not None:
             # shape tokens see no skeleton token: their outputs are those of the shape tokens alone
             every_shape_token = hybrid_mask(self.num_shape, 0, shape_tokens.device)
             self.shape = self.transformer(self.tokens[0], every_shape_token)
@@ -103,7 +103,7 @@ def generate(model, points: Tensor, normals: Tensor | None, *, max_joints: int =
     num_samples > 1, each shape gets num_samples candidates and the one with the highest `score`
     (mean log-probability of its connectivity choices) is returned; `return_all=True` returns
     all candidates instead, as B lists of num_samples. `temperature` scales the noise of the
-    diffusion steps (MAR's temperature).
+    diffusion steps (MAR's temperature) and divides the joint pointer's logits.
     """
     limit = model.config.max_joints
     if max_joints < 1 or not 0 <= min_joints <= max_joints or min_joints > limit:
@@ -151,7 +151,7 @@ def _autoregress(model, ctx, points: Tensor, max_joints: int, min_count: Tensor,
                  given: Tensor | None = None) -> list[Skeleton]:
     """The generation loop for n = len(min_count) sequences; see the module docstring.
 
-    points (n, L, 3): each sequence's input points (for the joint anchor). min_count (n,): the
+    points (n, L, 3): each sequence's input points (for the joint pointer). min_count (n,): the
     stop is not allowed before that many joints exist. given (n, K, 3): joints to use instead of
     sampling; a sequence then ends after exactly min_count joints.
     """

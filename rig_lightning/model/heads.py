@@ -1,6 +1,6 @@
 """Heads on top of the transformer: pairwise scorers (connectivity C, skinning G), the
 deterministic next-joint regressor (the "l2" ablation of the diffusion head) and the joint
-anchor that both joint heads can predict offsets from."""
+pointer whose chosen point both joint heads can predict offsets from."""
 
 from __future__ import annotations
 
@@ -49,52 +49,45 @@ class L2JointHead(nn.Module):
         return self.mlp(context) / self.joint_scale
 
 
-class JointAnchor(nn.Module):
-    """A point to predict the next joint from: the mean of the input points weighted by a
-    softmax of context-to-shape-feature scores.
-
-    A joint sits inside the shape, near the middle of the surface around it, so a weighted mean
-    of the surface points nearby is already close to it: choosing *where* is then an attention
-    pattern over the shape features, which the transformer forms quickly, instead of absolute
-    coordinates written into the context (docs/learning_speed.md measures the difference). The
-    joint head models the offset of the joint from its anchor; the anchor is a convex
-    combination of the points, so it lies in their bounding box.
-    """
-
-    def __init__(self, width: int):
-        super().__init__()
-        self.query = nn.Linear(width, width)
-        self.key = nn.Linear(width, width, bias=False)
-
-    def forward(self, context: Tensor, shape: Tensor, points: Tensor) -> Tensor:
-        """(B, N, d) contexts, (B, L, d) shape features, (B, L, 3) points -> (B, N, 3) anchors."""
-        scores = self.query(context) @ self.key(shape).transpose(1, 2)  # (B, N, L)
-        weights = (scores.float() / math.sqrt(context.shape[-1])).softmax(-1)
-        return weights.to(points.dtype) @ points
-
-
 class JointPointer(nn.Module):
-    """PROTOTYPE: a categorical over the L input points and "end" for the next joint."""
+    """Where the next joint is, as a choice among the input points: a categorical over the L
+    points and "end", then the joint head models the joint's offset from the chosen point.
+
+    A joint lies inside the shape, near the surface points around it. Which of them is the
+    next joint's is a classification of the shape features against the context (an attention
+    pattern, which the transformer forms quickly), and its several answers (the sibling joints
+    BFS may put next) stay several answers: a drawn point picks one sibling, and the offset
+    left to the joint head is short and has one mode. Regressing a point (a weighted mean of
+    the points, or the head on absolute coordinates at high noise) learns the siblings' mean
+    instead, in the empty space between them (docs/learning_speed.md measures both).
+    """
 
     def __init__(self, width: int, spread: float = 0.02):
         super().__init__()
-        self.spread = spread
+        self.spread = spread  # metric units: how fast a point's target weight falls with distance
         self.query = nn.Linear(width, width)
         self.key = nn.Linear(width, width, bias=False)
-        self.end_key = nn.Parameter(torch.zeros(width))
-        self.condition = nn.Linear(width, width)
+        self.end_key = nn.Parameter(torch.zeros(width))  # the key of the "end" candidate
+        self.condition = nn.Linear(width, width)  # the chosen point's feature, into the context
 
     def logits(self, context: Tensor, shape: Tensor) -> Tensor:
-        """(B, N, d) contexts, (B, L, d) shape features -> (B, N, L + 1); the last is "end"."""
+        """(B, N, d) contexts, (B, L, d) shape features -> (B, N, L + 1) float logits; column L
+        is "end"."""
         keys = torch.cat([self.key(shape), self.end_key.expand(len(shape), 1, -1)], dim=1)
-        return (self.query(context) @ keys.transpose(1, 2)).float() / math.sqrt(context.shape[-1])
+        scores = self.query(context) @ keys.transpose(1, 2)  # (B, N, L + 1)
+        return scores.float() / math.sqrt(context.shape[-1])
 
-    def targets(self, joints: Tensor, real: Tensor, points: Tensor) -> Tensor:
-        """(B, N, L + 1) target distribution: the points nearest each real joint, else "end"."""
+    def target(self, joints: Tensor, real: Tensor, points: Tensor) -> Tensor:
+        """The distribution the logits learn, (B, N, L + 1), for (B, N, 3) target joints of
+        which `real` (B, N) are joints and the rest end steps, and (B, L, 3) points: a softmax
+        of -distance / spread over the points for a joint (the nearest points, nearly equally
+        when nearly equally near), "end" alone for an end step."""
         near = (-torch.cdist(joints.float(), points.float()) / self.spread).softmax(-1)
-        end = real.new_zeros(*real.shape, 1).float()
-        near = torch.cat([near, end], dim=-1)
-        return torch.where(real[..., None], near, F.one_hot(near.new_full(real.shape, near.shape[-1] - 1).long(), near.shape[-1]).float())
+        end = near.new_zeros(points.shape[1] + 1)
+        end[-1] = 1
+        return torch.where(real[..., None], F.pad(near, (0, 1)), end)
 
     def conditioned(self, context: Tensor, feature: Tensor) -> Tensor:
+        """The joint head's context for an offset from a chosen point: (N, d) contexts plus a
+        projection of the (N, d) shape features of their points."""
         return context + self.condition(feature)

@@ -11,8 +11,9 @@ Sequence and indexing (0-based joints k = 0..K-1 in BFS order, joint 0 is the ro
 - The output at T_i (= Z_{i+1}) is also joint i's skeleton feature ("key"): the candidates for
   joint k's parent are the keys of joints i < k, and the skinning module G scores every shape
   feature against every key.
-- Joint anchor (`joint_anchor`, off in the paper preset): the joint head's target is then j_k
-  minus an attention-weighted mean of the input points read by Z_k (`JointAnchor`).
+- Joint pointer (`joint_pointer`, off in the paper preset): Z_k first chooses one of the L input
+  points, or "end" (`JointPointer`); the joint head then models j_k minus the chosen point, from
+  Z_k and the point's shape feature, and an end step's joint is `END_JOINT` itself.
 - End of skeleton: after the last joint, step K is supervised too. Its joint target is
   `END_JOINT`, a point outside the box of every shape, and its connectivity target is "self",
   the extra candidate whose key is the learned `stop_key`: a joint whose parent is itself ends
@@ -34,7 +35,7 @@ from . import generation
 from .config import RigAnythingConfig
 from .diffusion import DiffusionJointHead
 from .generation import Skeleton
-from .heads import JointAnchor, JointPointer, L2JointHead, PairScorer
+from .heads import JointPointer, L2JointHead, PairScorer
 from .layers import mlp
 from .tokenizers import ShapeTokenizer, SkeletonTokenizer
 from .transformer import Transformer, hybrid_mask
@@ -43,7 +44,6 @@ END_JOINT = (0.75, 0.75, 0.75)  # joint target of the end step; shapes lie in [-
 _MASKED = -1e4  # logit of a masked candidate: softmax gives it exactly 0 in float32
 _QUERY_CHUNK = 4096  # query tokens per transformer pass in `skinning` (bounds memory)
 _PAIR_BUDGET = 1 << 25  # elements of the (B, Q, K, hidden) tensor of one skinning chunk
-_ANCHORED_CLIP = 2.0  # metric units: an offset from an anchor in the box to END_JOINT is < 1.25
 
 
 class RigAnything(nn.Module):
@@ -62,12 +62,10 @@ class RigAnything(nn.Module):
             self.joint_head = DiffusionJointHead(
                 c.width, c.head_width, c.head_depth, c.joint_scale,
                 c.diffusion_steps, c.sampling_steps, c.diffusion_batch_mul, c.diffusion_target,
-                clip=_ANCHORED_CLIP if c.joint_anchor and not c.joint_pointer else 1.0,
             )
         else:
             self.joint_head = L2JointHead(c.width, c.head_width, c.head_depth, c.joint_scale)
         self.pointer = JointPointer(c.width) if c.joint_pointer else None
-        self.anchor = JointAnchor(c.width) if c.joint_anchor and not c.joint_pointer else None
         self.fuse = mlp(3 * c.width, c.fuse_hidden, c.width)  # F
         self.connect = PairScorer(c.width, c.pair_hidden)  # C
         self.stop_key = nn.Parameter(torch.zeros(c.width))  # key of the "self" (stop) candidate
@@ -118,31 +116,29 @@ class RigAnything(nn.Module):
         pos = tok.pos(index).expand_as(context)
         return self.fuse(torch.cat([context, tok.embed_joint(joints), pos], dim=-1))
 
-    def joint_origin(self, context: Tensor, shape: Tensor | None, points: Tensor) -> Tensor:
-        """What the joint head's output is relative to, (B, N, 3) for (B, N, d) contexts: the
-        `JointAnchor` of (B, L, d) shape features and (B, L, 3) points, or the origin."""
-        if self.anchor is None:
-            return context.new_zeros(*context.shape[:-1], 3)
-        return self.anchor(context, shape, points)
-
     def sample_joint(self, context: Tensor, shape: Tensor | None, points: Tensor,
                      temperature: float, generator: torch.Generator | None) -> Tensor:
         """One joint (n, 3) per (n, d) context, given the (n, L, d) shape features and (n, L, 3)
-        points of its sequence (the features may be None without a joint anchor)."""
-        if self.pointer is not None:
-            rows = torch.arange(len(context), device=context.device)
-            logits = self.pointer.logits(context[:, None], shape)[:, 0]  # (n, L + 1)
-            index = torch.multinomial((logits / temperature).softmax(-1), 1, generator=generator)[:, 0]
-            point = index.clamp(max=points.shape[1] - 1)
-            offset = self.joint_head.sample(self.pointer.conditioned(context, shape[rows, point]),
-                                            temperature, generator)
-            joint = points[rows, point] + offset
-            end = joint.new_tensor(END_JOINT).expand_as(joint)
-            return torch.where((index == points.shape[1])[:, None], end, joint)
-        joint = self.joint_head.sample(context, temperature, generator)  # (n, 3)
-        if self.anchor is None:  # the head's sample is the joint itself
-            return joint
-        return joint + self.anchor(context[:, None], shape, points)[:, 0]
+        points of its sequence (the features may be None without a joint pointer).
+
+        With a pointer, random numbers in order: the choice of point (n draws), then the joint
+        head's. `temperature` divides the pointer's logits (0: the most likely candidate) and
+        scales the diffusion noise.
+        """
+        if self.pointer is None:  # the head's sample is the joint itself
+            return self.joint_head.sample(context, temperature, generator)
+        rows = torch.arange(len(context), device=context.device)
+        logits = self.pointer.logits(context[:, None], shape)[:, 0]  # (n, L + 1)
+        if temperature > 0:
+            probs = (logits / temperature).softmax(-1)
+            choice = torch.multinomial(probs, 1, generator=generator)[:, 0]  # (n,)
+        else:
+            choice = logits.argmax(-1)
+        point = choice.clamp(max=points.shape[1] - 1)  # "end" (index L) reads the last point
+        context = self.pointer.conditioned(context, shape[rows, point])
+        joint = points[rows, point] + self.joint_head.sample(context, temperature, generator)
+        end = joint.new_tensor(END_JOINT).expand_as(joint)
+        return torch.where((choice == points.shape[1])[:, None], end, joint)
 
     def connect_logits(self, fused: Tensor, keys: Tensor) -> Tensor:
         """(B, N, d) fused contexts, (B, M, d) joint keys -> (B, N, M + 1) logits; the last
@@ -157,9 +153,10 @@ class RigAnything(nn.Module):
                 num_joints: Tensor, skin: Tensor) -> dict[str, Tensor]:
         """Teacher-forced losses for a batch (docs/contracts.md): points, normals (B, L, 3);
         joints (B, J, 3) zero padded; parents (B, J) (-1: root, padding); num_joints (B,);
-        skin (B, L, J). Returns ``joint`` (eps-MSE, or MSE for the l2 head), ``connect``
-        (BCE on the candidate softmax, summed over candidates, averaged over steps),
-        ``skinning`` (weighted cross-entropy averaged over points) and their sum ``loss``.
+        skin (B, L, J). Returns ``joint`` (eps- or v-MSE, or MSE for the l2 head), ``pointer``
+        (with a joint pointer only: its cross-entropy), ``connect`` (BCE on the candidate
+        softmax, summed over candidates, averaged over steps), ``skinning`` (weighted
+        cross-entropy averaged over points) and their sum ``loss``.
 
         The batch is cut to its longest skeleton first (padding beyond it plays no role).
         """
@@ -175,18 +172,12 @@ class RigAnything(nn.Module):
         # joint k for k < K; the end step's target is END_JOINT
         end = joints.new_tensor(END_JOINT)
         target = torch.where(real[..., None], F.pad(joints, (0, 0, 0, 1)), end)
-        pointer_loss = None
-        if self.pointer is not None:
-            logits = self.pointer.logits(out, shape)  # (B, kmax+1, L+1)
-            wanted = self.pointer.targets(target, real, points)
-            pointer_loss = -(wanted * logits.log_softmax(-1)).sum(-1)[has_target].mean()
-            batch_row = real.nonzero()[:, 0]
-            point = torch.multinomial(wanted[real][:, :-1], 1)[:, 0]
-            ctx = self.pointer.conditioned(out[real], shape[batch_row, point])
-            joint_loss = self.joint_head.loss(ctx, target[real] - points[batch_row, point])
+        if self.pointer is None:
+            joint_loss = self.joint_head.loss(out[has_target], target[has_target])
+            pointer_loss = None
         else:
-            offset = target - self.joint_origin(out, shape, points)  # (B, kmax+1, 3)
-            joint_loss = self.joint_head.loss(out[has_target], offset[has_target])
+            joint_loss, pointer_loss = self._pointer_losses(out, shape, points, target, real,
+                                                            has_target)
 
         # connectivity: candidates i < k, plus "self" (column kmax) always
         logits = self.connect_logits(self.fused(out, target, steps), keys)  # (B, kmax+1, kmax+1)
@@ -205,12 +196,28 @@ class RigAnything(nn.Module):
         skin_logits = skin_logits.masked_fill(~real[:, None, :kmax], _MASKED)
         skin_loss = -(skin.float() * skin_logits.log_softmax(-1)).sum(-1).mean()
 
-        total = joint_loss + connect_loss + skin_loss
         losses = {"joint": joint_loss, "connect": connect_loss, "skinning": skin_loss}
         if pointer_loss is not None:
             losses["pointer"] = pointer_loss
-            total = total + pointer_loss
-        return {**losses, "loss": total}
+        return {**losses, "loss": sum(losses.values())}
+
+    def _pointer_losses(self, out: Tensor, shape: Tensor, points: Tensor, target: Tensor,
+                        real: Tensor, has_target: Tensor) -> tuple[Tensor, Tensor]:
+        """The joint head's loss and the pointer's, for (B, S, d) contexts with (B, S, 3)
+        targets, `real` (B, S) marking joints and `has_target` (B, S) joints and end steps.
+
+        The pointer learns its target distribution (cross-entropy, averaged over steps). The
+        joint head learns each real joint's offset from a point drawn from that distribution,
+        in the context conditioned on that point: at sampling time the drawn point can be any
+        of the nearly equally near ones, so the head is taught from each of them.
+        """
+        wanted = self.pointer.target(target, real, points)  # (B, S, L + 1)
+        log_q = self.pointer.logits(out, shape).log_softmax(-1)
+        pointer_loss = -(wanted * log_q).sum(-1)[has_target].mean()
+        row = real.nonzero()[:, 0]  # (N,): the batch row of every real step
+        point = torch.multinomial(wanted[real][:, :-1], 1)[:, 0]  # (N,)
+        context = self.pointer.conditioned(out[real], shape[row, point])
+        return self.joint_head.loss(context, target[real] - points[row, point]), pointer_loss
 
     # ----------------------------------------------------------------------------------------
     # inference

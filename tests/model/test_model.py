@@ -52,16 +52,17 @@ def test_config_round_trips_through_json_and_rebuilds_the_network(tiny):
 
 @pytest.mark.parametrize("overrides", [{}, {"joint_head": "l2"}, {"use_normals": False},
                                        {"fourier_frequencies": 0}, {"fourier_frequencies": 3},
-                                       {"diffusion_target": "v"}, {"joint_anchor": True}])
+                                       {"diffusion_target": "v"}, {"joint_pointer": True},
+                                       {"joint_pointer": True, "joint_head": "l2"}])
 def test_forward_gives_the_losses_and_trains_every_parameter(overrides):
     torch.manual_seed(0)
     model = RigAnything.from_preset("tiny", **overrides)
     batch = random_batch(32, 16, [1, 4, 9], seed=1)
     losses = model(**batch)
-    assert set(losses) == {"joint", "connect", "skinning", "loss"}
+    terms = {"joint", "connect", "skinning"} | ({"pointer"} if model.pointer else set())
+    assert set(losses) == terms | {"loss"}
     assert all(v.ndim == 0 and torch.isfinite(v) for v in losses.values())
-    torch.testing.assert_close(losses["loss"], losses["joint"] + losses["connect"] +
-                               losses["skinning"])
+    torch.testing.assert_close(losses["loss"], sum(losses[k] for k in terms))
     losses["loss"].backward()
     missing = [n for n, p in model.named_parameters() if p.grad is None]
     assert not missing

@@ -10,10 +10,10 @@ from rig_lightning.model import RigAnything
 from .model_helpers import stick_rig
 
 
-@pytest.mark.parametrize("joint_anchor", [False, True])
-def test_tiny_model_reproduces_an_overfitted_rig(joint_anchor):
+@pytest.mark.parametrize("joint_pointer", [False, True])
+def test_tiny_model_reproduces_an_overfitted_rig(joint_pointer):
     torch.manual_seed(0)
-    model = RigAnything.from_preset("tiny", diffusion_batch_mul=16, joint_anchor=joint_anchor)
+    model = RigAnything.from_preset("tiny", diffusion_batch_mul=16, joint_pointer=joint_pointer)
     rig = stick_rig(model.config.num_points)
     k, batch_size, steps, max_joints = 6, 4, 250, model.config.max_joints
     joints = torch.zeros(batch_size, max_joints, 3)
