@@ -11,7 +11,10 @@ shapes) and every checkpoint (or exported model folder), one table row:
 - teacher-forced: from every context Z_k of the ground-truth prefix (k < K), one joint drawn by
   the head, with its mean distance to the nearest joint *still to come* (k..K-1, any of which
   BFS with random sibling order may put next) and the share farther than 0.1; and at the end
-  step K, the share of draws within 0.2 of `END_JOINT` (the paper's stop is that mode).
+  step K, the share of draws within 0.2 of `END_JOINT` (the paper's stop is that mode);
+- with a joint pointer, how far the head's offset gets from a point: the mean distance from each
+  ground-truth joint to its nearest input point, and from the joint to the head's draw from that
+  point (in the teacher-forced context of its step).
 Distances are in the model input frame (longest side 1).
 """
 
@@ -38,7 +41,7 @@ END_RADIUS = 0.2
 @torch.no_grad()
 def joint_errors(model, batches: list[dict]) -> dict[str, float]:
     """The row's figures (see the module docstring) over the given batches."""
-    count_diff, generated, teacher, end_hits = [], [], [], []
+    count_diff, generated, teacher, end_hits, nearest, offset = [], [], [], [], [], []
     for index, batch in enumerate(batches):
         points, normals = batch["points"], batch["normals"]
         predicted = model.generate(points, normals, generator=torch.Generator().manual_seed(index))
@@ -56,8 +59,15 @@ def joint_errors(model, batches: list[dict]) -> dict[str, float]:
             generated.append(cKDTree(gt).query(skeleton.joints.numpy())[0])
             teacher.append([np.linalg.norm(gt[s:] - drawn[i, s], axis=1).min() for s in range(k)])
             end_hits.append(np.linalg.norm(drawn[i, k] - np.array(END_JOINT)) < END_RADIUS)
+            if model.pointer is not None:
+                distance, point = cKDTree(points[i].numpy()).query(gt)
+                point = torch.from_numpy(point)
+                context = model.pointer.conditioned(out[i, :k], shape[i, point])
+                head = model.joint_head.sample(context, 1.0, torch.Generator().manual_seed(index))
+                nearest.append(distance)
+                offset.append(np.linalg.norm(points[i, point].numpy() + head.numpy() - gt, axis=1))
     generated, teacher = np.concatenate(generated), np.concatenate(teacher)
-    return {
+    row = {
         "count - GT": float(np.mean(count_diff)),
         "generated: distance": float(generated.mean()),
         f"generated: share > {FAR}": float((generated > FAR).mean()),
@@ -65,6 +75,10 @@ def joint_errors(model, batches: list[dict]) -> dict[str, float]:
         f"teacher-forced: share > {FAR}": float((teacher > FAR).mean()),
         "end sampled at the end": float(np.mean(end_hits)),
     }
+    if nearest:
+        row["nearest point: distance"] = float(np.concatenate(nearest).mean())
+        row["nearest point + offset: distance"] = float(np.concatenate(offset).mean())
+    return row
 
 
 def main() -> None:
@@ -78,7 +92,7 @@ def main() -> None:
     if any("=" not in spec for spec in args.models):
         parser.error("give every model as NAME=CKPT")
 
-    lines, header = [], None
+    rows = {}
     for spec in args.models:
         name, path = spec.split("=", 1)
         model = load_model(path).eval()
@@ -90,13 +104,16 @@ def main() -> None:
                             if isinstance(v, torch.Tensor)})
             if 16 * len(batches) >= args.shapes:
                 break
-        row = joint_errors(model, batches)
-        if header is None:
-            header = ["model", *row]
-            lines += ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-        lines.append(f"| {name} | " + " | ".join(f"{v:.3f}" if "count" not in k else f"{v:+.1f}"
-                                                for k, v in row.items()) + " |")
-        print(lines[-1] if len(lines) > 3 else "\n".join(lines), flush=True)
+        rows[name] = joint_errors(model, batches)
+        print(name, rows[name], flush=True)
+
+    header = list(dict.fromkeys(key for row in rows.values() for key in row))
+    lines = ["| model | " + " | ".join(header) + " |", "|" + "---|" * (len(header) + 1)]
+    for name, row in rows.items():  # "-": the figure does not apply (no joint pointer)
+        cells = ["-" if key not in row else f"{row[key]:+.1f}" if "count" in key
+                 else f"{row[key]:.3f}" for key in header]
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    print("\n".join(lines))
     if args.out:
         args.out.write_text(f"shapes: first {args.shapes} of {args.data} ({args.split})\n\n"
                             + "\n".join(lines) + "\n")

@@ -14,7 +14,7 @@ network:
   joint_head: diffusion
   head_width: 128
   head_depth: 3
-  joint_scale: 4.0
+  joint_scale: 16.0  # the joint pointer's offsets (~0.03 metric) then have about unit scale
   diffusion_steps: 1000
   sampling_steps: 20
   diffusion_batch_mul: 4

@@ -99,6 +99,7 @@ PRESETS: dict[str, RigAnythingConfig] = {
         sampling_steps=20,  # the metrics of 50 in half the head's time (benchmarks/sampling_steps.py)
         diffusion_batch_mul=4,
         diffusion_target="v",  # half the minutes of eps to a given CD-J2J early in training
+        joint_scale=16.0,  # the pointer's offsets (~0.03) then have about unit scale
         joint_pointer=True,  # docs/learning_speed.md: better than random surface points in 6 minutes
     ),
     "tiny": RigAnythingConfig(
