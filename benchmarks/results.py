@@ -9,9 +9,9 @@
 The shipped model (`rig_lightning/assets/model`) was trained by `rig-lightning fit --config
 configs/synthetic_small.yaml` on `rig-data synth --out data/synthetic --num 2000 --seed 1`,
 before the `small` preset had the joint pointer (so the ablations train the recipe with
-`--model.network.joint_pointer=false --model.network.joint_scale=4.0`); its training log and config are in results/shipped/.
-The test split is drawn with seed 99, which no training run uses (an asset is drawn from the generator seeded by (seed, index), so no test shape
-is a training shape).
+`RECIPE_AS_SHIPPED`: no pointer, joint scale 4); its training log and config are in
+results/shipped/. The test split is drawn with seed 99, which no training run uses (an asset is
+drawn from the generator seeded by (seed, index), so no test shape is a training shape).
 
 - `ablations` trains the recipe of the shipped model with one change each (the L2 regression
   head, no normals, no pose augmentation) for `--steps` steps (default 1200, the budget of the

@@ -64,6 +64,8 @@ def test_sampled_joint_is_the_chosen_point_plus_the_head_offset_or_the_end():
     offset = model.joint_head.sample(conditioned, 1.0, generator)
     torch.testing.assert_close(joint[:2], points[[0, 1], [2, 3]] + offset[:2])
     torch.testing.assert_close(joint[2], torch.tensor(END_JOINT))
-    # temperature 0: the most likely candidate, the same choices
+    # temperature 0: the most likely candidate (no draw for the choice), the same choices
     greedy = model.sample_joint(context, shape, points, 0.0, torch.Generator().manual_seed(5))
+    offset = model.joint_head.sample(conditioned, 0.0, torch.Generator().manual_seed(5))
+    torch.testing.assert_close(greedy[:2], points[[0, 1], [2, 3]] + offset[:2])
     torch.testing.assert_close(greedy[2], torch.tensor(END_JOINT))
