@@ -3,6 +3,10 @@
     # one run: train for 30 minutes of training time, validate every 100 steps
     python benchmarks/learning_curve.py run --out results/curves/small.csv --minutes 30 \
         --every 100 -- --config configs/synthetic_small.yaml --data.train=data/synth ...
+    # the same run validated again with other generation settings (kept checkpoints)
+    python benchmarks/learning_curve.py run ... --keep-checkpoints runs/small_kept -- ...
+    python benchmarks/learning_curve.py rescore runs/small_kept --curve results/curves/small.csv \
+        --out results/curves/small_t0.5.csv -- <the run's arguments> --model.temperature=0.5
     # several runs on one plot (metrics against minutes and against samples seen)
     python benchmarks/learning_curve.py plot results/curves/*.csv --out docs/images/curves.png
     # one run as a markdown table (every row, or every k-th and the last)
@@ -27,7 +31,9 @@ import time
 from pathlib import Path
 
 import lightning as L
+from lightning.pytorch.callbacks import ModelCheckpoint
 import matplotlib
+import torch
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
@@ -39,11 +45,12 @@ PLOTTED = ("val/cd_j2j", "val/iou", "val/joint_count_error", "val/connectivity_a
 
 
 class TrainingClock(L.Callback):
-    """Counts training time (wall time minus validation), stops the fit after `minutes` and
-    writes one CSV row per validation."""
+    """Counts training time (wall time minus validation), stops the fit after `minutes` (or
+    after `steps`, if given) and writes one CSV row per validation."""
 
-    def __init__(self, minutes: float, out: Path):
+    def __init__(self, minutes: float, steps: int | None, out: Path):
         self.budget = minutes * 60
+        self.steps = steps
         self.out = out
         self.rows: list[dict] = []
         self.started = self.paused = 0.0
@@ -56,7 +63,7 @@ class TrainingClock(L.Callback):
         self.started = time.perf_counter()
 
     def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx) -> None:
-        if self.training_seconds() >= self.budget:
+        if self.training_seconds() >= self.budget or trainer.global_step == self.steps:
             trainer.should_stop = True
 
     def on_validation_start(self, trainer, pl_module) -> None:
@@ -71,23 +78,52 @@ class TrainingClock(L.Callback):
                "step": trainer.global_step}
         row.update({k: float(v) for k, v in sorted(trainer.callback_metrics.items())})
         self.rows.append(row)
-        names = sorted({key for r in self.rows for key in r}, key=lambda k: (k not in row, k))
-        self.out.parent.mkdir(parents=True, exist_ok=True)
-        with self.out.open("w", newline="") as file:
-            writer = csv.DictWriter(file, fieldnames=names)
-            writer.writeheader()
-            writer.writerows(self.rows)
-        print(f"[curve] {row['minutes']:.1f} min, {row['samples']} samples: "
-              + ", ".join(f"{k}={row[k]:.4f}" for k in PLOTTED if k in row), flush=True)
+        write_curve(self.rows, self.out)
 
 
-def run(out: Path, minutes: float, every: int, cli_args: list[str]) -> None:
-    clock = TrainingClock(minutes, out)
+def write_curve(rows: list[dict], out: Path) -> None:
+    """Write the rows (the last one's columns first) and print the last one."""
+    last = rows[-1]
+    names = sorted({key for r in rows for key in r}, key=lambda k: (k not in last, k))
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with out.open("w", newline="") as file:
+        writer = csv.DictWriter(file, fieldnames=names)
+        writer.writeheader()
+        writer.writerows(rows)
+    print(f"[curve] {last['minutes']:.1f} min, {last['samples']:.0f} samples: "
+          + ", ".join(f"{k}={last[k]:.4f}" for k in PLOTTED if k in last), flush=True)
+
+
+def run(out: Path, minutes: float, every: int, keep: Path | None, cli_args: list[str],
+        steps: int | None = None) -> None:
+    clock = TrainingClock(minutes, steps, out)
     cli = cli_main(cli_args + ["--trainer.max_time=null", "--trainer.max_steps=-1",
                                f"--trainer.val_check_interval={every}",
                                "--trainer.check_val_every_n_epoch=null"], run=False)
     cli.trainer.callbacks.append(clock)
+    if keep is not None:  # one checkpoint per validation, for `rescore`
+        cli.trainer.callbacks.append(ModelCheckpoint(dirpath=keep, filename="{step}", save_top_k=-1))
     cli.trainer.fit(cli.model, datamodule=cli.datamodule)
+
+
+def rescore(kept: Path, curve: Path, out: Path, cli_args: list[str]) -> None:
+    """Validate every checkpoint of `run --keep-checkpoints` again under other generation
+    settings (`--model.temperature=0.5`, `--model.network.sampling_steps=...`) and write the
+    curve a run with those settings would have drawn: generation draws from its own seeded
+    generator, so the run's weights would have been the same. Rows keep the run's minutes and
+    samples (from its CSV); the teacher-forced losses draw new diffusion noise."""
+    trained = {int(row["step"]): row for row in read_curve(curve)}
+    cli = cli_main(cli_args + ["--trainer.logger=false"], run=False)
+    rows = []
+    for path in sorted(kept.glob("step=*.ckpt"), key=lambda p: int(p.stem.removeprefix("step="))):
+        step = int(path.stem.removeprefix("step="))
+        # the state_dict holds the weights validation used (EMA weights when the run averaged)
+        cli.model.load_state_dict(torch.load(path, map_location="cpu", weights_only=False)["state_dict"])
+        cli.trainer.validate(cli.model, datamodule=cli.datamodule, verbose=False)
+        row = {key: trained[step][key] for key in ("minutes", "samples", "step")}
+        row.update({k: float(v) for k, v in sorted(cli.trainer.callback_metrics.items())})
+        rows.append(row)
+        write_curve(rows, out)
 
 
 def read_curve(path: Path) -> list[dict[str, float]]:
@@ -151,7 +187,17 @@ def main(argv: list[str] | None = None) -> None:
     run_parser = commands.add_parser("run", help="train one config and record its curve")
     run_parser.add_argument("--out", type=Path, required=True, help="CSV to write")
     run_parser.add_argument("--minutes", type=float, required=True, help="training time budget")
+    run_parser.add_argument("--steps", type=int,
+                            help="stop after this many steps if that comes first: a slower machine "
+                                 "then trains exactly the steps of another's minutes (runs are "
+                                 "deterministic by step; the schedule stays that of --minutes)")
     run_parser.add_argument("--every", type=int, default=100, help="validate every N steps")
+    run_parser.add_argument("--keep-checkpoints", type=Path, metavar="DIR",
+                            help="save a checkpoint at every validation (step=N.ckpt) for rescore")
+    rescore_parser = commands.add_parser("rescore", help="validate a run's kept checkpoints again")
+    rescore_parser.add_argument("kept", type=Path, help="the run's --keep-checkpoints folder")
+    rescore_parser.add_argument("--curve", type=Path, required=True, help="the run's CSV")
+    rescore_parser.add_argument("--out", type=Path, required=True, help="CSV to write")
     plot_parser = commands.add_parser("plot", help="draw several curves on one figure")
     plot_parser.add_argument("curves", type=Path, nargs="+")
     plot_parser.add_argument("--out", type=Path, required=True, help="PNG to write")
@@ -160,7 +206,9 @@ def main(argv: list[str] | None = None) -> None:
     table_parser.add_argument("--every-row", type=int, default=1, help="show every k-th row")
     args = parser.parse_args(argv)
     if args.command == "run":
-        run(args.out, args.minutes, args.every, cli_args)
+        run(args.out, args.minutes, args.every, args.keep_checkpoints, cli_args, args.steps)
+    elif args.command == "rescore":
+        rescore(args.kept, args.curve, args.out, cli_args)
     elif args.command == "plot":
         plot(args.curves, args.out)
     else:

@@ -1,0 +1,30 @@
+"""benchmarks/learning_curve.py: a run's kept checkpoints, validated again, redraw its curve."""
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[2]
+
+spec = importlib.util.spec_from_file_location("learning_curve", REPO / "benchmarks" / "learning_curve.py")
+learning_curve = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(learning_curve)
+
+
+def test_rescoring_the_kept_checkpoints_under_the_runs_settings_gives_its_rows(tmp_path, tiny_fit_args):
+    args = tiny_fit_args(tmp_path / "run", 1)  # run() lifts the step limit: the clock stops it
+    curve, kept = tmp_path / "curve.csv", tmp_path / "kept"
+    learning_curve.run(curve, minutes=10, every=2, keep=kept, cli_args=args, steps=4)
+    learning_curve.rescore(kept, curve, tmp_path / "again.csv", args)
+
+    trained, again = learning_curve.read_curve(curve), learning_curve.read_curve(tmp_path / "again.csv")
+    assert [r["step"] for r in trained] == [r["step"] for r in again] == [2, 4]
+    for first, second in zip(trained, again):
+        assert second["minutes"] == first["minutes"] and second["samples"] == first["samples"]
+        # generation is seeded; the teacher-forced losses draw diffusion noise from the global
+        # generator, so they are not compared
+        for name in ("val/cd_j2j", "val/iou", "val/joint_count_error", "val/skin_avg_l1",
+                     "val/connectivity_accuracy"):
+            assert second[name] == pytest.approx(first[name], rel=1e-5, abs=1e-6), name
