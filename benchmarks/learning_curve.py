@@ -94,8 +94,8 @@ def write_curve(rows: list[dict], out: Path) -> None:
           + ", ".join(f"{k}={last[k]:.4f}" for k in PLOTTED if k in last), flush=True)
 
 
-def run(out: Path, minutes: float, every: int, keep: Path | None, cli_args: list[str],
-        steps: int | None = None) -> None:
+def run(out: Path, minutes: float, every: int, cli_args: list[str], steps: int | None = None,
+        keep: Path | None = None) -> None:
     clock = TrainingClock(minutes, steps, out)
     cli = cli_main(cli_args + ["--trainer.max_time=null", "--trainer.max_steps=-1",
                                f"--trainer.val_check_interval={every}",
@@ -206,7 +206,7 @@ def main(argv: list[str] | None = None) -> None:
     table_parser.add_argument("--every-row", type=int, default=1, help="show every k-th row")
     args = parser.parse_args(argv)
     if args.command == "run":
-        run(args.out, args.minutes, args.every, args.keep_checkpoints, cli_args, args.steps)
+        run(args.out, args.minutes, args.every, cli_args, args.steps, args.keep_checkpoints)
     elif args.command == "rescore":
         rescore(args.kept, args.curve, args.out, cli_args)
     elif args.command == "plot":
