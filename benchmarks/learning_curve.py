@@ -115,8 +115,8 @@ def rescore(kept: Path, curve: Path, out: Path, cli_args: list[str]) -> None:
     trained = {int(row["step"]): row for row in read_curve(curve)}
     cli = cli_main(cli_args + ["--trainer.logger=false"], run=False)
     rows = []
-    for path in sorted(kept.glob("step=*.ckpt"), key=lambda p: int(p.stem.removeprefix("step="))):
-        step = int(path.stem.removeprefix("step="))
+    steps = {int(path.stem.removeprefix("step=")): path for path in kept.glob("step=*.ckpt")}
+    for step, path in sorted(steps.items()):
         # the state_dict holds the weights validation used (EMA weights when the run averaged)
         cli.model.load_state_dict(torch.load(path, map_location="cpu", weights_only=False)["state_dict"])
         cli.trainer.validate(cli.model, datamodule=cli.datamodule, verbose=False)

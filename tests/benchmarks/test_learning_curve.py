@@ -21,6 +21,8 @@ def test_rescoring_the_kept_checkpoints_under_the_runs_settings_gives_its_rows(t
 
     trained, again = learning_curve.read_curve(curve), learning_curve.read_curve(tmp_path / "again.csv")
     assert [r["step"] for r in trained] == [r["step"] for r in again] == [2, 4]
+    # the two checkpoints score differently, so each row needs its own checkpoint's weights
+    assert trained[0]["val/skin_avg_l1"] != trained[1]["val/skin_avg_l1"]
     for first, second in zip(trained, again):
         assert second["minutes"] == first["minutes"] and second["samples"] == first["samples"]
         # generation is seeded; the teacher-forced losses draw diffusion noise from the global
