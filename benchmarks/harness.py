@@ -14,8 +14,9 @@ from datetime import date
 from pathlib import Path
 
 import torch
+import yaml
 
-from rig_lightning.model import RigAnything
+from rig_lightning.model import RigAnything, RigAnythingConfig
 
 
 def round_robin_best(items: dict[str, Callable[[], object]], rounds: int) -> dict[str, float]:
@@ -54,11 +55,20 @@ def load_average() -> str:
     return "load average (1/5/15 min): " + " / ".join(f"{x:.1f}" for x in os.getloadavg())
 
 
-def working_model(preset: str) -> RigAnything:
-    """The preset with random weights and its diffusion head's zero-initialised layers (AdaLN-Zero)
-    given small random weights, so that generation makes real, varied joints."""
+def network_config(spec: str) -> RigAnythingConfig:
+    """A preset name, optionally with fields replaced: "small" or
+    "small:width=256,num_points=256" (values read as YAML scalars)."""
+    preset, _, fields = spec.partition(":")
+    overrides = dict(field.split("=", 1) for field in fields.split(",")) if fields else {}
+    return RigAnythingConfig.from_preset(preset, **{k: yaml.safe_load(v) for k, v in overrides.items()})
+
+
+def working_model(spec: str) -> RigAnything:
+    """The network of `spec` (`network_config`) with random weights and its diffusion head's
+    zero-initialised layers (AdaLN-Zero) given small random weights, so that generation makes
+    real, varied joints."""
     torch.manual_seed(0)
-    model = RigAnything.from_preset(preset)
+    model = RigAnything(network_config(spec))
     for layer in getattr(model.joint_head, "zero_init_layers", list)():
         torch.nn.init.normal_(layer.weight, std=0.02)
     return model

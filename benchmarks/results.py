@@ -8,8 +8,9 @@
 
 The shipped model (`rig_lightning/assets/model`) was trained by `rig-lightning fit --config
 configs/synthetic_small.yaml` on `rig-data synth --out data/synthetic --num 2000 --seed 1`,
-before the `small` preset had the joint pointer (so the ablations train the recipe with
-`RECIPE_AS_SHIPPED`: no pointer, joint scale 4); its training log and config are in
+before the `small` preset had the joint pointer and 128 points at width 128 (so the ablations
+train the recipe with `RECIPE_AS_SHIPPED`: 256 points, width 256, no pointer, joint scale 4); its
+training log and config are in
 results/shipped/. The test split is drawn with seed 99, which no training run uses (an asset is
 drawn from the generator seeded by (seed, index), so no test shape is a training shape).
 
@@ -57,7 +58,9 @@ RECIPE = ROOT / "configs" / "synthetic_small.yaml"
 RECIPE_STEPS = 6000  # the shipped run's trainer.max_steps
 # the shipped model (and so the committed report) predates the joint pointer of the `small`
 # preset: every run of the report trains the recipe as the shipped model was trained
-RECIPE_AS_SHIPPED = ["--model.network.joint_pointer=false", "--model.network.joint_scale=4.0"]
+RECIPE_AS_SHIPPED = ["--model.network.num_points=256", "--model.network.width=256",
+                     "--model.network.mlp_hidden=1024", "--model.network.fuse_hidden=512",
+                     "--model.network.joint_pointer=false", "--model.network.joint_scale=4.0"]
 ABLATION_STEPS = 1200  # each ablation run's budget in the committed report (6000: ~2 h each)
 ABLATION_RUNS = ROOT / "runs" / "ablations"
 ABLATION_LOGS = ROOT / "results" / "ablations"  # their CSV logs and configs, kept in git

@@ -65,8 +65,8 @@ def ablation_section(metrics: dict, recipe_steps: int) -> list[str]:
     budgets = sorted({metrics[name]["settings"]["steps"] for name in trained})
     lines = [
         "## The paper's ablations", "",
-        "Each ablation is the shipped recipe (`configs/synthetic_small.yaml`; without the joint pointer, "
-        "like the shipped model) with one change, trained "
+        "Each ablation is the shipped recipe (`configs/synthetic_small.yaml` with the `small` network "
+        "as the shipped model has it: 256 points, width 256, no joint pointer) with one change, trained "
         "for the same number of steps (batch 16, the same cosine schedule); `reference` is the unchanged "
         f"recipe when that budget is shorter than the shipped model's {recipe_steps} steps. Budgets in "
         f"this table: {', '.join(map(str, budgets))} steps. Their CSV logs and configs are in "
@@ -147,7 +147,7 @@ def results_markdown(metrics: dict, baselines: dict, test: dict, recipe_steps: i
         "# Results", "",
         "<!-- written by `python benchmarks/results.py report`; do not edit by hand -->", "",
         "The shipped model (`rig_lightning/assets/model`, the `small` preset as it was before the joint "
-        "pointer, docs/learning_speed.md; "
+        "pointer and the narrower network of 128 points, docs/learning_speed.md; "
         f"{settings['steps']} steps of "
         "`configs/synthetic_small.yaml` on the train split of 2,000 creatures of seed 1, about 2 hours on "
         "2 CPU cores; log "

@@ -3,6 +3,9 @@
     python benchmarks/train_step.py [--presets small paper] [--batch 16 2] [--rounds 2]
                                     [--profile paper] [--metric-shapes 32] [--threads N]
 
+A preset may carry replaced fields (`small:width=256,num_points=256`, harness.network_config), so
+that a variant and the preset are timed in the same rounds.
+
 Training step = forward (the three losses) + backward + gradient clipping at 1.0 + AdamW step,
 fp32, train mode, on a random batch in the layout of docs/contracts.md (joint counts uniform in
 7..63 like the synthetic data, random trees, softmax skin weights). For every preset it prints
@@ -187,14 +190,15 @@ def main() -> None:
     peak = 2 * MATMUL_SIZE**3 / best["matmul"]
 
     print(f"fp32 matmul {MATMUL_SIZE}^2: {peak / 1e9:.1f} GFLOP/s")
-    print(f"| {'preset':<6} | {'params':>7} | {'batch':>5} | {'tokens':>6} | {'s / step':>8} | "
+    name_width = max(6, *map(len, args.presets))
+    print(f"| {'preset':<{name_width}} | {'params':>7} | {'batch':>5} | {'tokens':>6} | {'s / step':>8} | "
           f"{'samples/s':>9} | {'GFLOP / step':>12} | {'attention':>9} | {'GFLOP/s':>7} | "
           f"{'of matmul':>9} |")
-    print("|" + "|".join("-" * (w + 2) for w in (6, 7, 5, 6, 8, 9, 12, 9, 7, 9)) + "|")
+    print("|" + "|".join("-" * (w + 2) for w in (name_width, 7, 5, 6, 8, 9, 12, 9, 7, 9)) + "|")
     for preset, batch_size in zip(args.presets, args.batch):
         seconds = best[preset]
         achieved = flops[preset] / seconds
-        print(f"| {preset:<6} | {params[preset] / 1e6:6.1f}M | {batch_size:>5} | "
+        print(f"| {preset:<{name_width}} | {params[preset] / 1e6:6.1f}M | {batch_size:>5} | "
               f"{tokens[preset]:>6} | {seconds:8.2f} | {batch_size / seconds:9.2f} | "
               f"{flops[preset] / 1e9:12.1f} | {100 * attention[preset] / flops[preset]:8.0f}% | "
               f"{achieved / 1e9:7.1f} | {100 * achieved / peak:8.0f}% |")

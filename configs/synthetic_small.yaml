@@ -1,5 +1,7 @@
 # The recipe of the shipped model: the `small` network on procedural creatures, one CPU process
-# (fp32), about 2 hours on 2 cores, checkpoints (last + best validation IoU) and a CSV log.
+# (fp32), checkpoints (last + best validation IoU) and a CSV log. The shipped model's network (256
+# points, width 256) took about 2 hours on 2 cores; today's `small` takes a quarter of its step
+# time (docs/learning_speed.md, section 8).
 # Data: a dataset directory made once with
 #   rig-data synth --out data/synthetic --num 2000 --seed 1 --shard-size 128
 # Run:    rig-lightning fit --config configs/synthetic_small.yaml
@@ -20,7 +22,7 @@ trainer:
   accelerator: cpu
   devices: 1
   precision: 32-true
-  max_steps: 6000  # the cosine schedule's length: ~1.2 s per step here, so ~2 hours
+  max_steps: 6000  # the cosine schedule's length (~1.2 s per step for the shipped network on a Xeon)
   max_time: "00:02:15:00"  # a guard on a slower machine
   gradient_clip_val: 1.0
   log_every_n_steps: 25

@@ -1,15 +1,15 @@
 # The `small` preset of RigAnythingConfig (tests/test_configs.py keeps the two equal).
 network:
-  num_points: 256
+  num_points: 128  # and width 128: a quarter of the step time of 256 (docs/learning_speed.md, section 8)
   max_joints: 64
   use_normals: true
-  width: 256
+  width: 128
   depth: 4
   heads: 4
-  mlp_hidden: 1024
+  mlp_hidden: 512
   tokenizer_hidden: 128
   fourier_frequencies: 0
-  fuse_hidden: 512
+  fuse_hidden: 256
   pair_hidden: 64
   joint_head: diffusion
   head_width: 128

@@ -85,14 +85,16 @@ class RigAnythingConfig:
 PRESETS: dict[str, RigAnythingConfig] = {
     "paper": RigAnythingConfig(),
     "small": RigAnythingConfig(
-        num_points=256,
+        # 128 points and width 128: a quarter of the step time of 256 and 256 for a little less
+        # learned per sample, so ahead by minutes (docs/learning_speed.md, section 8)
+        num_points=128,
         max_joints=64,
-        width=256,
+        width=128,
         depth=4,
         heads=4,
-        mlp_hidden=1024,
+        mlp_hidden=512,
         tokenizer_hidden=128,
-        fuse_hidden=512,
+        fuse_hidden=256,
         pair_hidden=64,  # docs/learning_speed.md: 256 learned no faster per sample, cost more
         head_width=128,  # as good as 256 alone on a fixed conditioning (benchmarks/head_alone.py)
         head_depth=3,

@@ -1,0 +1,31 @@
+"""benchmarks/harness.py: a preset with replaced fields names the network to time."""
+from __future__ import annotations
+
+import importlib.util
+from dataclasses import replace
+from pathlib import Path
+
+import pytest
+
+from rig_lightning.model import PRESETS
+
+REPO = Path(__file__).resolve().parents[2]
+
+spec = importlib.util.spec_from_file_location("harness", REPO / "benchmarks" / "harness.py")
+harness = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(harness)
+
+
+def test_a_bare_preset_name_is_the_preset():
+    assert harness.network_config("small") == PRESETS["small"]
+
+
+def test_replaced_fields_take_their_types_from_the_text():
+    config = harness.network_config("small:width=256,joint_scale=4.0,joint_pointer=false,joint_head=l2")
+    assert config == replace(PRESETS["small"], width=256, joint_scale=4.0, joint_pointer=False, joint_head="l2")
+    assert isinstance(config.width, int) and isinstance(config.joint_scale, float)
+
+
+def test_an_unknown_field_is_refused():
+    with pytest.raises(TypeError, match="widht"):
+        harness.network_config("small:widht=256")
