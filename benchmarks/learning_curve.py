@@ -17,8 +17,10 @@ LightningCLI), then trains until `--minutes` of training time have passed; valid
 `--every` steps and its time is not counted. Validation is the trainer's own: teacher-forced
 losses on every validation shape, and real generation (not teacher forcing) scored with the
 metrics on `generation_shapes` shapes (set it to the size of the validation set to score all of
-them). Every validation appends a row to the CSV: minutes of training, samples seen, step, and
-every logged value (val/cd_j2j, val/iou, val/joint_count_error, val/connectivity_accuracy,
+them). `--steps N` stops after N steps instead if that comes first; the learning rate stays at
+its peak after warmup unless `--anneal` decays it over those N steps (the recipe's cosine).
+Every validation appends a row to the CSV: minutes of training, samples seen, step, the
+learning rate, and every logged value (val/cd_j2j, val/iou, val/joint_count_error, val/connectivity_accuracy,
 val/skin_avg_l1, val/random_cd_j2j, the loss terms, the last train losses).
 """
 
@@ -75,7 +77,7 @@ class TrainingClock(L.Callback):
             return
         batch_size = trainer.datamodule.batch_size * trainer.world_size
         row = {"minutes": self.training_seconds() / 60, "samples": trainer.global_step * batch_size,
-               "step": trainer.global_step}
+               "step": trainer.global_step, "lr": trainer.optimizers[0].param_groups[0]["lr"]}
         row.update({k: float(v) for k, v in sorted(trainer.callback_metrics.items())})
         self.rows.append(row)
         write_curve(self.rows, self.out)
@@ -95,9 +97,14 @@ def write_curve(rows: list[dict], out: Path) -> None:
 
 
 def run(out: Path, minutes: float, every: int, cli_args: list[str], steps: int | None = None,
-        keep: Path | None = None) -> None:
+        keep: Path | None = None, anneal: bool = False) -> None:
+    if anneal and steps is None:
+        raise ValueError("anneal decays the learning rate over `steps`: give them")
     clock = TrainingClock(minutes, steps, out)
-    cli = cli_main(cli_args + ["--trainer.max_time=null", "--trainer.max_steps=-1",
+    # without a step limit the schedule's length is Lightning's 1,000-epoch default: the rate
+    # stays at its peak after warmup; with anneal the recipe's cosine ends at the last step
+    max_steps = steps if anneal else -1
+    cli = cli_main(cli_args + ["--trainer.max_time=null", f"--trainer.max_steps={max_steps}",
                                f"--trainer.val_check_interval={every}",
                                "--trainer.check_val_every_n_epoch=null"], run=False)
     cli.trainer.callbacks.append(clock)
@@ -191,6 +198,9 @@ def main(argv: list[str] | None = None) -> None:
                             help="stop after this many steps if that comes first: a slower machine "
                                  "then trains exactly the steps of another's minutes (runs are "
                                  "deterministic by step; the schedule stays that of --minutes)")
+    run_parser.add_argument("--anneal", action="store_true",
+                            help="decay the learning rate over --steps (the recipe's cosine) "
+                                 "instead of keeping its peak to the end")
     run_parser.add_argument("--every", type=int, default=100, help="validate every N steps")
     run_parser.add_argument("--keep-checkpoints", type=Path, metavar="DIR",
                             help="save a checkpoint at every validation (step=N.ckpt) for rescore")
@@ -206,7 +216,7 @@ def main(argv: list[str] | None = None) -> None:
     table_parser.add_argument("--every-row", type=int, default=1, help="show every k-th row")
     args = parser.parse_args(argv)
     if args.command == "run":
-        run(args.out, args.minutes, args.every, cli_args, args.steps, args.keep_checkpoints)
+        run(args.out, args.minutes, args.every, cli_args, args.steps, args.keep_checkpoints, args.anneal)
     elif args.command == "rescore":
         rescore(args.kept, args.curve, args.out, cli_args)
     elif args.command == "plot":

@@ -30,3 +30,18 @@ def test_rescoring_the_kept_checkpoints_under_the_runs_settings_gives_its_rows(t
         for name in ("val/cd_j2j", "val/iou", "val/joint_count_error", "val/skin_avg_l1",
                      "val/connectivity_accuracy"):
             assert second[name] == pytest.approx(first[name], rel=1e-5, abs=1e-6), name
+
+
+@pytest.mark.parametrize("anneal", [False, True])
+def test_the_rate_stays_at_its_peak_unless_annealed_over_the_steps(tmp_path, tiny_fit_args, anneal):
+    args = tiny_fit_args(tmp_path / "run", 1)  # warmup of 2 steps
+    curve = tmp_path / "curve.csv"
+    learning_curve.run(curve, minutes=10, every=2, cli_args=args, steps=4, anneal=anneal)
+    after_warmup, last = (row["lr"] for row in learning_curve.read_curve(curve))
+    # the cosine of warmup 2 and length 4 ends at min_lr_ratio (0.1) x its peak at step 4
+    assert last == pytest.approx(after_warmup * (0.1 if anneal else 1.0))
+
+
+def test_anneal_needs_the_steps_to_decay_over(tmp_path, tiny_fit_args):
+    with pytest.raises(ValueError, match="steps"):
+        learning_curve.run(tmp_path / "c.csv", minutes=1, every=2, cli_args=[], anneal=True)
