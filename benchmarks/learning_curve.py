@@ -197,7 +197,7 @@ def main(argv: list[str] | None = None) -> None:
     run_parser.add_argument("--steps", type=int,
                             help="stop after this many steps if that comes first: a slower machine "
                                  "then trains exactly the steps of another's minutes (runs are "
-                                 "deterministic by step; the schedule stays that of --minutes)")
+                                 "deterministic by step; the rate stays at its peak unless --anneal)")
     run_parser.add_argument("--anneal", action="store_true",
                             help="decay the learning rate over --steps (the recipe's cosine) "
                                  "instead of keeping its peak to the end")

@@ -10,9 +10,9 @@ The shipped model (`rig_lightning/assets/model`) was trained by `rig-lightning f
 configs/synthetic_small.yaml` on `rig-data synth --out data/synthetic --num 2000 --seed 1`,
 before the `small` preset had the joint pointer and 128 points at width 128 (so the ablations
 train the recipe with `RECIPE_AS_SHIPPED`: 256 points, width 256, no pointer, joint scale 4); its
-training log and config are in
-results/shipped/. The test split is drawn with seed 99, which no training run uses (an asset is
-drawn from the generator seeded by (seed, index), so no test shape is a training shape).
+training log and config are in results/shipped/. The test split is drawn with seed 99, which no
+training run uses (an asset is drawn from the generator seeded by (seed, index), so no test shape
+is a training shape).
 
 - `ablations` trains the recipe of the shipped model with one change each (the L2 regression
   head, no normals, no pose augmentation) for `--steps` steps (default 1200, the budget of the
