@@ -9,7 +9,7 @@
 The shipped model (`rig_lightning/assets/model`) was trained by `rig-lightning fit --config
 configs/synthetic_small.yaml` on `rig-data synth --out data/synthetic --num 2000 --seed 1`,
 before the `small` preset had the joint pointer and 128 points at width 128 (so the ablations
-train the recipe with `RECIPE_AS_SHIPPED`: 256 points, width 256, no pointer, joint scale 4); its
+train the recipe with `recipe_as_shipped()`: 256 points, width 256, no pointer, joint scale 4); its
 training log and config are in results/shipped/. The test split is drawn with seed 99, which no
 training run uses (an asset is drawn from the generator seeded by (seed, index), so no test shape
 is a training shape).
@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import dataclasses
 import json
 import shutil
 import subprocess
@@ -45,7 +46,8 @@ from data_tools.synth.generate import CATEGORIES, run_synth
 from rig_lightning.data import ExampleConfig, collate, resolve_datasets
 from rig_lightning.data.examples import key_generator, make_example
 from rig_lightning.evaluate import evaluate
-from rig_lightning.export import load_model, read_checkpoint, shipped_model_dir
+from rig_lightning.export import CONFIG_FILE, load_model, read_checkpoint, shipped_model_dir
+from rig_lightning.model import PRESETS
 from rig_lightning.io.shards import decode_sample
 from rig_lightning.viz import figure_to_png, skeleton_figure
 
@@ -56,11 +58,19 @@ TEST_DATA = ROOT / "data" / "results_test"
 TEST_SHAPES, TEST_SEED = 200, 99
 RECIPE = ROOT / "configs" / "synthetic_small.yaml"
 RECIPE_STEPS = 6000  # the shipped run's trainer.max_steps
-# the shipped model (and so the committed report) predates the joint pointer of the `small`
-# preset: every run of the report trains the recipe as the shipped model was trained
-RECIPE_AS_SHIPPED = ["--model.network.num_points=256", "--model.network.width=256",
-                     "--model.network.mlp_hidden=1024", "--model.network.fuse_hidden=512",
-                     "--model.network.joint_pointer=false", "--model.network.joint_scale=4.0"]
+
+
+def recipe_as_shipped() -> list[str]:
+    """The CLI overrides that turn the recipe's `small` network into the shipped model's: the
+    fields of its config.json that differ from the preset. The shipped model (and so the
+    committed report) predates the joint pointer and the 128-point network of `small`, and every
+    run of the report trains the recipe as the shipped model was trained."""
+    shipped = json.loads((shipped_model_dir() / CONFIG_FILE).read_text())
+    preset = dataclasses.asdict(PRESETS["small"])
+    return [f"--model.network.{name}={json.dumps(value)}" for name, value in shipped.items()
+            if value != preset[name]]
+
+
 ABLATION_STEPS = 1200  # each ablation run's budget in the committed report (6000: ~2 h each)
 ABLATION_RUNS = ROOT / "runs" / "ablations"
 ABLATION_LOGS = ROOT / "results" / "ablations"  # their CSV logs and configs, kept in git
@@ -117,7 +127,7 @@ def train_ablations(args) -> None:
             continue
         command = [
             sys.executable, "-m", "rig_lightning", "fit", "--config", str(RECIPE),
-            *RECIPE_AS_SHIPPED, *options,
+            *recipe_as_shipped(), *options,
             f"--trainer.max_steps={args.steps}", "--trainer.max_time=null",
             "--trainer.enable_progress_bar=false", f"--trainer.default_root_dir={folder}",
             f"--trainer.logger.init_args.save_dir={ABLATION_RUNS}", f"--trainer.logger.init_args.name={name}",
