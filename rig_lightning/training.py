@@ -25,6 +25,7 @@ from rig_lightning.viz import figure_to_png, skeleton_figure
 
 NETWORK_INPUTS = ("points", "normals", "joints", "parents", "num_joints", "skin")
 STAGES = ("val", "test")
+LOSS_TERMS = ("joint", "pointer", "connect", "skinning")  # the terms RigAnything.forward returns
 
 
 def unpad(batch: dict, index: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -54,6 +55,8 @@ class RigLightningModule(L.LightningModule):
             generation and scored with the metrics (all shapes get the losses).
         temperature, num_samples: generation settings for those shapes.
         picture_shapes: shapes drawn in the per-epoch picture (0: no picture).
+        loss_weights: factors of the loss terms in the objective, by name (joint, pointer,
+            connect, skinning); a term not named keeps 1, the paper's plain sum.
     """
 
     def __init__(
@@ -68,9 +71,13 @@ class RigLightningModule(L.LightningModule):
         temperature: float = 1.0,
         num_samples: int = 1,
         picture_shapes: int = 3,
+        loss_weights: dict[str, float] | None = None,
     ) -> None:
         super().__init__()
         self.save_hyperparameters()
+        unknown = sorted(set(loss_weights or {}) - set(LOSS_TERMS))
+        if unknown:
+            raise ValueError(f"loss_weights: unknown loss terms {unknown}; the terms are {list(LOSS_TERMS)}")
         self.network = RigAnything(network)
         self.metrics = nn.ModuleDict()
         for stage in STAGES:
@@ -87,8 +94,15 @@ class RigLightningModule(L.LightningModule):
 
     # -- training ---------------------------------------------------------------------------
 
-    def training_step(self, batch: dict, batch_idx: int) -> torch.Tensor:
+    def _losses(self, batch: dict) -> dict[str, torch.Tensor]:
+        """The network's loss terms and, as ``loss``, their sum weighted by `loss_weights`."""
         losses = self.network(*(batch[key] for key in NETWORK_INPUTS))
+        weights = self.hparams.loss_weights or {}
+        losses["loss"] = sum(weights.get(k, 1.0) * v for k, v in losses.items() if k != "loss")
+        return losses
+
+    def training_step(self, batch: dict, batch_idx: int) -> torch.Tensor:
+        losses = self._losses(batch)
         size = len(batch["points"])
         self.log_dict({f"train/{k}": v for k, v in losses.items() if k != "loss"}, batch_size=size)
         self.log("train/loss", losses["loss"], prog_bar=True, batch_size=size)
@@ -157,7 +171,7 @@ class RigLightningModule(L.LightningModule):
         self._evaluate(batch, "test")
 
     def _evaluate(self, batch: dict, stage: str) -> None:
-        losses = self.network(*(batch[key] for key in NETWORK_INPUTS))
+        losses = self._losses(batch)
         size = len(batch["points"])
         self.log_dict({f"{stage}/{k}": v for k, v in losses.items()}, batch_size=size, sync_dist=True)
         count = min(size, self.hparams.generation_shapes - self._generated_shapes)

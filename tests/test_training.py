@@ -3,13 +3,16 @@ outputs, exact resumption, bf16 autocast."""
 from __future__ import annotations
 
 import csv
+from dataclasses import replace
 
 import lightning as L
 import pytest
 import torch
 
 from rig_lightning.cli import cli_main
-from rig_lightning.training import NETWORK_INPUTS, warmup_cosine
+from rig_lightning.model import PRESETS
+from rig_lightning.training import NETWORK_INPUTS, RigLightningModule, warmup_cosine
+from tests.model.model_helpers import random_batch
 
 
 @pytest.fixture(scope="module")
@@ -150,3 +153,17 @@ def test_predict_rigs_every_test_sample_once(fitted, tiny_fit_args, synthetic_sh
         assert p["parents"][0] == -1 and torch.all(p["parents"][1:] < torch.arange(1, k))
         assert p["weights"].shape == (cli.datamodule.eval_config.num_points, k)
         torch.testing.assert_close(p["weights"].sum(-1), torch.ones(len(p["weights"])))
+
+
+def test_loss_weights_scale_their_terms_and_reject_unknown_names():
+    network = replace(PRESETS["tiny"], joint_pointer=True)  # all four terms
+    module = RigLightningModule(network, loss_weights={"skinning": 0.0, "connect": 2.0})
+    batch = random_batch(network.num_points, network.max_joints, [3, 5])
+    torch.manual_seed(0)  # the same diffusion noise for both evaluations
+    terms = module.network(*(batch[key] for key in NETWORK_INPUTS))
+    torch.manual_seed(0)
+    weighted = module._losses(batch)
+    torch.testing.assert_close(terms["loss"], terms["joint"] + terms["pointer"] + terms["connect"] + terms["skinning"])
+    torch.testing.assert_close(weighted["loss"], terms["joint"] + terms["pointer"] + 2 * terms["connect"])
+    with pytest.raises(ValueError, match=r"unknown loss terms \['skin'\]"):
+        RigLightningModule(network, loss_weights={"skin": 0.5})
