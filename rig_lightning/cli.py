@@ -24,7 +24,7 @@ from lightning.pytorch.cli import LightningCLI
 
 from rig_lightning.data.datamodule import RigDataModule, splits_read
 from rig_lightning.data.sources import resolve_datasets
-from rig_lightning.training import RigLightningModule
+from rig_lightning.training import RigLightningModule, check_loss_weights
 
 
 class RigLightningCLI(LightningCLI):
@@ -35,7 +35,8 @@ class RigLightningCLI(LightningCLI):
         parser.link_arguments("model.network.num_points", "data.num_points")
 
     def before_instantiate_classes(self) -> None:
-        """Check that the data the subcommand reads exists (URLs and `pipe:` commands pass)."""
+        """Check that the data the subcommand reads exists (URLs and `pipe:` commands pass) and
+        that the loss weights name known terms."""
         data = self._get(self.config, "data")
         specs = {split: data.get(split) for split in ("train", "val", "test")}
         for split in splits_read(self.subcommand or "fit", specs):
@@ -45,6 +46,10 @@ class RigLightningCLI(LightningCLI):
                 resolve_datasets(specs[split], split)
             except (FileNotFoundError, ValueError) as error:
                 self.parser.error(f'Parser key "data.{split}": {error}')
+        try:
+            check_loss_weights(self._get(self.config, "model").get("loss_weights") or {})
+        except ValueError as error:
+            self.parser.error(f'Parser key "model.loss_weights": {error}')
 
     def instantiate_trainer(self, **kwargs) -> Trainer:
         """The trainer, its checkpoints without a `dirpath` sent to `<default_root_dir>/checkpoints`."""

@@ -44,6 +44,13 @@ def warmup_cosine(step: int, warmup_steps: int, total_steps: float, min_lr_ratio
     return min_lr_ratio + (1 - min_lr_ratio) * 0.5 * (1 + math.cos(math.pi * progress))
 
 
+def check_loss_weights(weights: dict[str, float]) -> None:
+    """Raise ValueError when `weights` names a term the network does not return."""
+    unknown = sorted(set(weights) - set(LOSS_TERMS))
+    if unknown:
+        raise ValueError(f"unknown loss terms {unknown}; the terms are {list(LOSS_TERMS)}")
+
+
 class RigLightningModule(L.LightningModule):
     """Trains `RigAnything` with the combined loss and validates it by generation.
 
@@ -75,9 +82,7 @@ class RigLightningModule(L.LightningModule):
     ) -> None:
         super().__init__()
         self.save_hyperparameters()
-        unknown = sorted(set(loss_weights or {}) - set(LOSS_TERMS))
-        if unknown:
-            raise ValueError(f"loss_weights: unknown loss terms {unknown}; the terms are {list(LOSS_TERMS)}")
+        check_loss_weights(loss_weights or {})
         self.network = RigAnything(network)
         self.metrics = nn.ModuleDict()
         for stage in STAGES:

@@ -42,6 +42,7 @@ def parser_error(args: list[str], capsys) -> str:
     ("--data.batch_size=many", 'Parser key "data.batch_size"'),  # wrong type
     ("--model.network.use_normals=maybe", "use_normals"),
     ("--trainer.max_steps=1.5", "max_steps"),
+    ("--model.loss_weights={skin: 0.5}", 'Parser key "model.loss_weights": unknown loss terms [\'skin\']'),
 ])
 def test_unknown_keys_and_wrong_types_fail_in_the_parser(override, named, tmp_path, tiny_fit_args, parse_only, capsys):
     assert named in parser_error(["fit", *tiny_fit_args(tmp_path, 2), override], capsys)
