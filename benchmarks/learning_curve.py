@@ -20,8 +20,9 @@ metrics on `generation_shapes` shapes (set it to the size of the validation set 
 them). `--steps N` stops after N steps instead if that comes first; the learning rate stays at
 its peak after warmup unless `--anneal` decays it over those N steps (the recipe's cosine).
 Every validation appends a row to the CSV: minutes of training, samples seen, step, the
-learning rate, and every logged value (val/cd_j2j, val/iou, val/joint_count_error, val/connectivity_accuracy,
-val/skin_avg_l1, val/random_cd_j2j, the loss terms, the last train losses).
+learning rate, and every logged value (val/cd_j2j, val/iou, val/joint_count_error,
+val/connectivity_accuracy, val/skin_avg_l1, val/random_cd_j2j, the loss terms, the last train
+losses).
 """
 
 from __future__ import annotations

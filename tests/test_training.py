@@ -163,7 +163,8 @@ def test_loss_weights_scale_their_terms_and_reject_unknown_names():
     terms = module.network(*(batch[key] for key in NETWORK_INPUTS))
     torch.manual_seed(0)
     weighted = module._losses(batch)
-    torch.testing.assert_close(terms["loss"], terms["joint"] + terms["pointer"] + terms["connect"] + terms["skinning"])
+    plain_sum = terms["joint"] + terms["pointer"] + terms["connect"] + terms["skinning"]
+    torch.testing.assert_close(terms["loss"], plain_sum)
     torch.testing.assert_close(weighted["loss"], terms["joint"] + terms["pointer"] + 2 * terms["connect"])
     with pytest.raises(ValueError, match=r"unknown loss terms \['skin'\]"):
         RigLightningModule(network, loss_weights={"skin": 0.5})
