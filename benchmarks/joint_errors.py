@@ -31,7 +31,6 @@ from rig_lightning.data import ExampleConfig
 from rig_lightning.data.sources import resolve_datasets
 from rig_lightning.data.streams import EvalStream
 from rig_lightning.export import load_model
-from rig_lightning.model.heads import prefix_distances
 from rig_lightning.model.rig_anything import END_JOINT
 from rig_lightning.training import unpad
 
@@ -47,15 +46,11 @@ def joint_errors(model, batches: list[dict]) -> dict[str, float]:
         points, normals = batch["points"], batch["normals"]
         predicted = model.generate(points, normals, generator=torch.Generator().manual_seed(index))
         kmax = int(batch["num_joints"].max())
-        joints = batch["joints"][:, :kmax]
-        shape, out = model.encode(points, normals, joints, batch["parents"][:, :kmax])
+        shape, out = model.encode(points, normals, batch["joints"][:, :kmax], batch["parents"][:, :kmax])
         steps = kmax + 1
-        distances = None
-        if model.config.pointer_distances:  # (B * (kmax + 1), L, 2): the features at every Z_k
-            distances = prefix_distances(points, joints).flatten(0, 1)
         drawn = model.sample_joint(
             out.flatten(0, 1), shape.repeat_interleave(steps, 0), points.repeat_interleave(steps, 0),
-            1.0, torch.Generator().manual_seed(index), distances,
+            1.0, torch.Generator().manual_seed(index),
         ).view(len(points), steps, 3).numpy()  # (B, kmax + 1, 3): a draw from every Z_k
         for i, skeleton in enumerate(predicted):
             gt = unpad(batch, i)[0].numpy()

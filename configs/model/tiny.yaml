@@ -20,4 +20,3 @@ network:
   diffusion_batch_mul: 4
   diffusion_target: eps
   joint_pointer: false
-  pointer_distances: false

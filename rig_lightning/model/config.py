@@ -60,8 +60,6 @@ class RigAnythingConfig:
     diffusion_target: DiffusionTarget = "eps"  # what the head predicts: the noise (MAR) or v
     joint_pointer: bool = False  # choose an input point (or the end), then the head models the
     #                              joint's offset from it (`JointPointer`; off: absolute, as the paper)
-    pointer_distances: bool = False  # the pointer's logits get a learned bias from each point's
-    #                                  distance to the nearest joint so far and to the last one
 
     def __post_init__(self) -> None:
         if self.width % self.heads:
@@ -73,8 +71,6 @@ class RigAnythingConfig:
                              f"got {self.diffusion_target!r}")
         if not 1 <= self.sampling_steps <= self.diffusion_steps:
             raise ValueError("need 1 <= sampling_steps <= diffusion_steps")
-        if self.pointer_distances and not self.joint_pointer:
-            raise ValueError("pointer_distances needs joint_pointer")
         if self.max_joints < 1 or self.diffusion_batch_mul < 1:
             raise ValueError("max_joints and diffusion_batch_mul must be positive")
 

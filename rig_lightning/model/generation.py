@@ -26,7 +26,6 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
-from .heads import first_distances, next_distances
 from .transformer import hybrid_mask
 
 
@@ -166,13 +165,11 @@ def _autoregress(model, ctx, points: Tensor, max_joints: int, min_count: Tensor,
     alive = torch.ones(n, dtype=torch.bool, device=device)
     log_prob = joints.new_zeros(n)  # sum of log q over the choices made
     choices = joints.new_zeros(n)
-    # the pointer's distance features: only sampled joints read them (given ones are not drawn)
-    distances = first_distances(points) if model.config.pointer_distances and given is None else None
 
     z = ctx.start()  # (n, d) = Z_0
     for k in range(max_joints):
         if given is None:
-            j = model.sample_joint(z, ctx.shape, points, temperature, generator, distances)  # (n, 3)
+            j = model.sample_joint(z, ctx.shape, points, temperature, generator)  # (n, 3)
         else:
             j = given[:, k]
             alive &= k < min_count  # a given skeleton ends after its own joints
@@ -199,8 +196,6 @@ def _autoregress(model, ctx, points: Tensor, max_joints: int, min_count: Tensor,
                                          parent_joint[:, None], parent_index[:, None])
         z = ctx.step(token)  # (n, d): output at T_k, the key of joint k and Z_{k+1}
         keys[:, k] = z
-        if distances is not None:
-            distances = next_distances(distances, points, j)
 
     scores = log_prob / choices.clamp(min=1)
     return [

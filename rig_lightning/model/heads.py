@@ -1,7 +1,6 @@
 """Heads on top of the transformer: pairwise scorers (connectivity C, skinning G), the
 deterministic next-joint regressor (the "l2" ablation of the diffusion head) and the joint
-pointer whose chosen point both joint heads can predict offsets from, with the distance
-features its logits may read."""
+pointer whose chosen point both joint heads can predict offsets from."""
 
 from __future__ import annotations
 
@@ -50,38 +49,6 @@ class L2JointHead(nn.Module):
         return self.mlp(context) / self.joint_scale
 
 
-NO_JOINT = 2.0  # the distance to "a joint" before any exists, and the cap of every distance:
-#                beyond the unit box's diagonal (a joint sampled out there is as good as none)
-DISTANCE_UNIT = 0.1  # distances enter the pointer's bias MLP in tenths of the box
-
-
-def prefix_distances(points: Tensor, joints: Tensor) -> Tensor:
-    """The pointer's distance features at every context of a teacher-forced sequence.
-
-    (B, L, 3) points, (B, S, 3) joints in sequence order -> (B, S + 1, L, 2): at context Z_k,
-    each point's distance to the nearest of joints 0..k-1 and to joint k-1 (`NO_JOINT` for
-    both at Z_0), capped at `NO_JOINT`. Generation builds the same features one joint at a time
-    (`next_distances`).
-    """
-    d = torch.cdist(joints.float(), points.float()).clamp(max=NO_JOINT)  # (B, S, L)
-    none = d.new_full((len(d), 1, d.shape[2]), NO_JOINT)
-    nearest = torch.cat([none, d.cummin(1).values], dim=1)  # (B, S + 1, L)
-    last = torch.cat([none, d], dim=1)
-    return torch.stack([nearest, last], dim=-1)
-
-
-def first_distances(points: Tensor) -> Tensor:
-    """The features at Z_0 for (n, L, 3) points: (n, L, 2), all `NO_JOINT`."""
-    return points.new_full((*points.shape[:2], 2), NO_JOINT, dtype=torch.float32)
-
-
-def next_distances(distances: Tensor, points: Tensor, joint: Tensor) -> Tensor:
-    """The features once `joint` (n, 3) is placed, from those before it (n, L, 2) and the
-    (n, L, 3) points: one step of `prefix_distances`."""
-    d = (points.float() - joint.float()[:, None]).norm(dim=-1).clamp(max=NO_JOINT)  # (n, L)
-    return torch.stack([torch.minimum(distances[..., 0], d), d], dim=-1)
-
-
 class JointPointer(nn.Module):
     """Where the next joint is, as a choice among the input points: a categorical over the L
     points and "end", then the joint head models the joint's offset from the chosen point.
@@ -93,33 +60,22 @@ class JointPointer(nn.Module):
     left to the joint head is short and has one mode. Regressing a point (a weighted mean of
     the points, or the head on absolute coordinates at high noise) learns the siblings' mean
     instead, in the empty space between them (docs/learning_speed.md measures both).
-
-    With `distances`, a small MLP turns each point's distance to the nearest joint placed so
-    far and to the last one (`prefix_distances`) into a bias on its logit: whether a region
-    already has its joint is then a feature the pointer reads, where the transformer would have
-    to work it out from the skeleton tokens.
     """
 
-    def __init__(self, width: int, spread: float = 0.02, distances: bool = False):
+    def __init__(self, width: int, spread: float = 0.02):
         super().__init__()
         self.spread = spread  # metric units: how fast a point's target weight falls with distance
         self.query = nn.Linear(width, width)
         self.key = nn.Linear(width, width, bias=False)
         self.end_key = nn.Parameter(torch.zeros(width))  # the key of the "end" candidate
         self.condition = nn.Linear(width, width)  # the chosen point's feature, into the context
-        self.distance_bias = mlp(2, 16, 1) if distances else None
 
-    def logits(self, context: Tensor, shape: Tensor, distances: Tensor | None = None) -> Tensor:
+    def logits(self, context: Tensor, shape: Tensor) -> Tensor:
         """(B, N, d) contexts, (B, L, d) shape features -> (B, N, L + 1) float logits; column L
-        is "end". `distances` (B, N, L, 2), the features of `prefix_distances`, are required
-        when the pointer has a distance bias (and ignored otherwise)."""
+        is "end"."""
         keys = torch.cat([self.key(shape), self.end_key.expand(len(shape), 1, -1)], dim=1)
         scores = self.query(context) @ keys.transpose(1, 2)  # (B, N, L + 1)
-        scores = scores.float() / math.sqrt(context.shape[-1])
-        if self.distance_bias is None:
-            return scores
-        bias = self.distance_bias(distances.float() / DISTANCE_UNIT)[..., 0]  # (B, N, L)
-        return scores + F.pad(bias, (0, 1))  # the end candidate gets none
+        return scores.float() / math.sqrt(context.shape[-1])
 
     def target(self, joints: Tensor, real: Tensor, points: Tensor) -> Tensor:
         """The distribution the logits learn, (B, N, L + 1), for (B, N, 3) target joints of

@@ -35,7 +35,7 @@ from . import generation
 from .config import RigAnythingConfig
 from .diffusion import DiffusionJointHead
 from .generation import Skeleton
-from .heads import JointPointer, L2JointHead, PairScorer, prefix_distances
+from .heads import JointPointer, L2JointHead, PairScorer
 from .layers import mlp
 from .tokenizers import ShapeTokenizer, SkeletonTokenizer
 from .transformer import Transformer, hybrid_mask
@@ -65,7 +65,7 @@ class RigAnything(nn.Module):
             )
         else:
             self.joint_head = L2JointHead(c.width, c.head_width, c.head_depth, c.joint_scale)
-        self.pointer = JointPointer(c.width, distances=c.pointer_distances) if c.joint_pointer else None
+        self.pointer = JointPointer(c.width) if c.joint_pointer else None
         self.fuse = mlp(3 * c.width, c.fuse_hidden, c.width)  # F
         self.connect = PairScorer(c.width, c.pair_hidden)  # C
         self.stop_key = nn.Parameter(torch.zeros(c.width))  # key of the "self" (stop) candidate
@@ -80,8 +80,7 @@ class RigAnything(nn.Module):
     def _init_weights(self) -> None:
         """The one place weights are initialised (DiT style): Xavier-uniform linear layers with
         zero bias, N(0, 0.02) embeddings and learned tokens, then AdaLN-Zero for the diffusion
-        head (its modulation and output layers start at zero) and the zero output layer of the
-        pointer's distance bias (it starts as no bias) last, so nothing undoes them."""
+        head (its modulation and output layers start at zero) last, so nothing undoes it."""
         for module in self.modules():
             if isinstance(module, nn.Linear):
                 nn.init.xavier_uniform_(module.weight)
@@ -93,8 +92,6 @@ class RigAnything(nn.Module):
         nn.init.normal_(self.stop_key, std=0.02)
         if self.pointer is not None:
             nn.init.normal_(self.pointer.end_key, std=0.02)
-            if self.pointer.distance_bias is not None:
-                nn.init.zeros_(self.pointer.distance_bias[-1].weight)
         if isinstance(self.joint_head, DiffusionJointHead):
             for layer in self.joint_head.zero_init_layers():
                 nn.init.zeros_(layer.weight)
@@ -120,11 +117,9 @@ class RigAnything(nn.Module):
         return self.fuse(torch.cat([context, tok.embed_joint(joints), pos], dim=-1))
 
     def sample_joint(self, context: Tensor, shape: Tensor | None, points: Tensor,
-                     temperature: float, generator: torch.Generator | None,
-                     distances: Tensor | None = None) -> Tensor:
+                     temperature: float, generator: torch.Generator | None) -> Tensor:
         """One joint (n, 3) per (n, d) context, given the (n, L, d) shape features and (n, L, 3)
-        points of its sequence (the features may be None without a joint pointer), and with
-        `pointer_distances` the pointer's (n, L, 2) distance features (`heads.prefix_distances`).
+        points of its sequence (the features may be None without a joint pointer).
 
         With a pointer, random numbers in order: the choice of point (n draws), then the joint
         head's. `temperature` divides the pointer's logits (0: the most likely candidate) and
@@ -133,9 +128,7 @@ class RigAnything(nn.Module):
         if self.pointer is None:  # the head's sample is the joint itself
             return self.joint_head.sample(context, temperature, generator)
         rows = torch.arange(len(context), device=context.device)
-        if distances is not None:
-            distances = distances[:, None]  # (n, 1, L, 2): one context per sequence
-        logits = self.pointer.logits(context[:, None], shape, distances)[:, 0]  # (n, L + 1)
+        logits = self.pointer.logits(context[:, None], shape)[:, 0]  # (n, L + 1)
         if temperature > 0:
             probs = (logits / temperature).softmax(-1)
             choice = torch.multinomial(probs, 1, generator=generator)[:, 0]  # (n,)
@@ -183,8 +176,8 @@ class RigAnything(nn.Module):
             joint_loss = self.joint_head.loss(out[has_target], target[has_target])
             pointer_loss = None
         else:
-            joint_loss, pointer_loss = self._pointer_losses(out, shape, points, joints, target,
-                                                            real, has_target)
+            joint_loss, pointer_loss = self._pointer_losses(out, shape, points, target, real,
+                                                            has_target)
 
         # connectivity: candidates i < k, plus "self" (column kmax) always
         logits = self.connect_logits(self.fused(out, target, steps), keys)  # (B, kmax+1, kmax+1)
@@ -208,11 +201,10 @@ class RigAnything(nn.Module):
             losses["pointer"] = pointer_loss
         return {**losses, "loss": sum(losses.values())}
 
-    def _pointer_losses(self, out: Tensor, shape: Tensor, points: Tensor, joints: Tensor,
-                        target: Tensor, real: Tensor, has_target: Tensor) -> tuple[Tensor, Tensor]:
-        """The joint head's loss and the pointer's, for (B, S, d) contexts of the (B, S - 1, 3)
-        joints with (B, S, 3) targets, `real` (B, S) marking joints and `has_target` (B, S)
-        joints and end steps.
+    def _pointer_losses(self, out: Tensor, shape: Tensor, points: Tensor, target: Tensor,
+                        real: Tensor, has_target: Tensor) -> tuple[Tensor, Tensor]:
+        """The joint head's loss and the pointer's, for (B, S, d) contexts with (B, S, 3)
+        targets, `real` (B, S) marking joints and `has_target` (B, S) joints and end steps.
 
         The pointer learns its target distribution (cross-entropy, averaged over steps). The
         joint head learns each real joint's offset from a point drawn from that distribution,
@@ -220,8 +212,7 @@ class RigAnything(nn.Module):
         of the nearly equally near ones, so the head is taught from each of them.
         """
         wanted = self.pointer.target(target, real, points)  # (B, S, L + 1)
-        distances = prefix_distances(points, joints) if self.config.pointer_distances else None
-        log_q = self.pointer.logits(out, shape, distances).log_softmax(-1)
+        log_q = self.pointer.logits(out, shape).log_softmax(-1)
         pointer_loss = -(wanted * log_q).sum(-1)[has_target].mean()
         row = real.nonzero()[:, 0]  # (N,): the batch row of every real step
         point = torch.multinomial(wanted[real][:, :-1], 1)[:, 0]  # (N,)

@@ -80,8 +80,7 @@ def test_best_of_samples_is_the_highest_score(tiny):
 
 
 @pytest.mark.parametrize("overrides", [{"joint_head": "l2"}, {"diffusion_target": "v"},
-                                       {"joint_pointer": True},
-                                       {"joint_pointer": True, "pointer_distances": True}])
+                                       {"joint_pointer": True}])
 def test_variants_without_normals_generate_alike_with_and_without_cache(overrides):
     torch.manual_seed(0)
     model = RigAnything.from_preset("tiny", use_normals=False, **overrides).eval()

@@ -1,5 +1,4 @@
-"""The joint pointer: its target distribution, its logits, its distance features and the joints
-it samples, by hand."""
+"""The joint pointer: its target distribution, its logits and the joints it samples, by hand."""
 
 from __future__ import annotations
 
@@ -8,8 +7,7 @@ import math
 import torch
 
 from rig_lightning.model import RigAnything
-from rig_lightning.model.heads import (NO_JOINT, JointPointer, first_distances, next_distances,
-                                       prefix_distances)
+from rig_lightning.model.heads import JointPointer
 from rig_lightning.model.rig_anything import END_JOINT
 
 POINTS = torch.tensor([[[0.1, 0.2, 0.3], [-0.4, 0.0, 0.2], [0.3, -0.3, -0.1], [0.0, 0.5, 0.0]]])
@@ -71,60 +69,3 @@ def test_sampled_joint_is_the_chosen_point_plus_the_head_offset_or_the_end():
     offset = model.joint_head.sample(conditioned, 0.0, torch.Generator().manual_seed(5))
     torch.testing.assert_close(greedy[:2], points[[0, 1], [2, 3]] + offset[:2])
     torch.testing.assert_close(greedy[2], torch.tensor(END_JOINT))
-
-
-def test_prefix_distances_by_hand_and_one_joint_at_a_time():
-    joints = torch.tensor([[[0.1, 0.2, 0.0], [0.0, 0.5, 0.3]]])  # (1, 2, 3)
-    features = prefix_distances(POINTS, joints)  # (1, 3, L, 2)
-    to_first = torch.tensor([0.09, 0.33, 0.30, 0.10]).sqrt()  # |point - joint 0|, by hand
-    to_second = torch.tensor([0.10, 0.42, 0.89, 0.09]).sqrt()
-    nearest = torch.tensor([0.09, 0.33, 0.30, 0.09]).sqrt()
-    torch.testing.assert_close(features[0, 0], torch.full((4, 2), NO_JOINT))
-    torch.testing.assert_close(features[0, 1], torch.stack([to_first, to_first], -1))
-    torch.testing.assert_close(features[0, 2], torch.stack([nearest, to_second], -1))
-    stepped = [first_distances(POINTS)]
-    for k in range(2):
-        stepped.append(next_distances(stepped[-1], POINTS, joints[:, k]))
-    torch.testing.assert_close(torch.stack(stepped, 1), features)
-
-
-def test_distance_bias_starts_at_zero_and_shifts_the_point_logits_only():
-    torch.manual_seed(0)
-    model = RigAnything.from_preset("tiny", joint_pointer=True, pointer_distances=True)
-    pointer, width = model.pointer, model.config.width
-    context, shape = torch.randn(1, 2, width), torch.randn(1, 4, width)
-    distances = prefix_distances(POINTS, torch.tensor([[[0.1, 0.2, 0.0]]]))  # (1, 2, L, 2)
-    plain = pointer.logits(context, shape, distances)
-    bias_mlp, pointer.distance_bias = pointer.distance_bias, None
-    torch.testing.assert_close(plain, pointer.logits(context, shape))  # zero-initialised bias
-    pointer.distance_bias = bias_mlp
-    with torch.no_grad():  # bias = -relu-ish(...) replaced by a readable one: -(nearest / 0.1)
-        bias_mlp[0].weight.copy_(torch.tensor([[1.0, 0.0]] + [[0.0, 0.0]] * 15))
-        bias_mlp[0].bias.fill_(100.0)  # GELU(x) = x for x >> 0
-        bias_mlp[2].weight.copy_(torch.tensor([[-1.0] + [0.0] * 15]))
-        bias_mlp[2].bias.fill_(100.0)
-    shifted = pointer.logits(context, shape, distances)
-    expected = -distances[..., 0] / 0.1  # (1, 2, L): -(d / unit + 100) + 100
-    torch.testing.assert_close(shifted[..., :4] - plain[..., :4], expected, atol=1e-3, rtol=0)
-    torch.testing.assert_close(shifted[..., 4], plain[..., 4])  # the end candidate: no bias
-
-
-def test_generation_reads_the_distances_that_training_computes():
-    torch.manual_seed(0)
-    model = RigAnything.from_preset("tiny", joint_pointer=True, pointer_distances=True).eval()
-    with torch.no_grad():
-        model.pointer.distance_bias[-1].weight.normal_(std=1.0)  # a bias that changes the choices
-    points = torch.rand(2, 32, 3) - 0.5
-    normals = torch.nn.functional.normalize(torch.randn(2, 32, 3), dim=-1)
-    recorded, logits = [], model.pointer.logits
-    model.pointer.logits = lambda *args: recorded.append(logits(*args)) or recorded[-1]
-    skeletons = model.generate(points, normals, max_joints=6, min_joints=6,
-                               generator=torch.Generator().manual_seed(1))
-    model.pointer.logits = logits
-    generated = torch.cat(recorded, dim=1)  # (2, 6, L + 1): the logits of the 6 draws
-    joints = torch.stack([s.joints for s in skeletons])
-    parents = torch.stack([s.parents for s in skeletons])
-    with torch.no_grad():
-        shape, out = model.encode(points, normals, joints, parents)  # contexts Z_0 .. Z_6
-        forced = logits(out[:, :6], shape, prefix_distances(points, joints)[:, :6])
-    torch.testing.assert_close(generated, forced, atol=1e-4, rtol=0)

@@ -53,8 +53,7 @@ def test_config_round_trips_through_json_and_rebuilds_the_network(tiny):
 @pytest.mark.parametrize("overrides", [{}, {"joint_head": "l2"}, {"use_normals": False},
                                        {"fourier_frequencies": 0}, {"fourier_frequencies": 3},
                                        {"diffusion_target": "v"}, {"joint_pointer": True},
-                                       {"joint_pointer": True, "joint_head": "l2"},
-                                       {"joint_pointer": True, "pointer_distances": True}])
+                                       {"joint_pointer": True, "joint_head": "l2"}])
 def test_forward_gives_the_losses_and_trains_every_parameter(overrides):
     torch.manual_seed(0)
     model = RigAnything.from_preset("tiny", **overrides)
