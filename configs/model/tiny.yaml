@@ -20,3 +20,4 @@ network:
   diffusion_batch_mul: 4
   diffusion_target: eps
   joint_pointer: false
+  prefix_noise: 0.0

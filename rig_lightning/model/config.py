@@ -61,6 +61,10 @@ class RigAnythingConfig:
     joint_pointer: bool = False  # choose an input point (or the end), then the head models the
     #                              joint's offset from it (`JointPointer`; off: absolute, as the paper)
 
+    # training
+    prefix_noise: float = 0.0  # std (metric units, per axis) of Gaussian noise on the joints the
+    #                            skeleton tokens see in training; the targets stay exact (0: the paper)
+
     def __post_init__(self) -> None:
         if self.width % self.heads:
             raise ValueError(f"width {self.width} is not divisible by heads {self.heads}")
@@ -71,6 +75,8 @@ class RigAnythingConfig:
                              f"got {self.diffusion_target!r}")
         if not 1 <= self.sampling_steps <= self.diffusion_steps:
             raise ValueError("need 1 <= sampling_steps <= diffusion_steps")
+        if self.prefix_noise < 0:
+            raise ValueError(f"prefix_noise must be >= 0, got {self.prefix_noise}")
         if self.max_joints < 1 or self.diffusion_batch_mul < 1:
             raise ValueError("max_joints and diffusion_batch_mul must be positive")
 

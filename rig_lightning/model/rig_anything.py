@@ -158,11 +158,16 @@ class RigAnything(nn.Module):
         softmax, summed over candidates, averaged over steps), ``skinning`` (weighted
         cross-entropy averaged over points) and their sum ``loss``.
 
-        The batch is cut to its longest skeleton first (padding beyond it plays no role).
+        The batch is cut to its longest skeleton first (padding beyond it plays no role). In
+        training mode with `prefix_noise`, the skeleton tokens see the joints plus Gaussian noise.
         """
         kmax = int(num_joints.max())
         joints, parents, skin = joints[:, :kmax], parents[:, :kmax], skin[..., :kmax]
-        shape, out = self.encode(points, normals, joints, parents)  # (B, L, d), (B, kmax+1, d)
+        seen = joints  # what the skeleton tokens see; every target below is the exact joint
+        if self.training and self.config.prefix_noise > 0:
+            # generation feeds the network its own inexact joints, teacher forcing exact ones
+            seen = joints + self.config.prefix_noise * torch.randn_like(joints)
+        shape, out = self.encode(points, normals, seen, parents)  # (B, L, d), (B, kmax+1, d)
         keys = out[:, 1:]  # (B, kmax, d): the output at T_i is joint i's key
 
         steps = torch.arange(kmax + 1, device=out.device)  # context index k of out[:, k]

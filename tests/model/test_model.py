@@ -133,3 +133,22 @@ def test_end_step_joint_target_lies_outside_every_shape():
     expected = F.mse_loss(head.mlp(contexts[0]), target * head.joint_scale)
     torch.testing.assert_close(model(**batch)["joint"], expected)
     assert min(abs(c) for c in END_JOINT) > 0.5  # outside [-0.5, 0.5]^3 on every axis
+
+
+def test_prefix_noise_moves_what_the_skeleton_tokens_see_in_training_only():
+    torch.manual_seed(0)
+    model = RigAnything.from_preset("tiny", joint_head="l2", prefix_noise=0.01)
+    batch = random_batch(32, 40, [40, 40, 40], seed=3)
+    seen, targets = [], []
+    tokenize, loss = model.skeleton_tokenizer.tokenize, model.joint_head.loss
+    model.skeleton_tokenizer.tokenize = lambda j, p: seen.append(j) or tokenize(j, p)
+    model.joint_head.loss = lambda c, t: targets.append(t) or loss(c, t)
+    model(**batch)  # training mode: noisy tokens
+    model.eval()
+    model(**batch)  # evaluation: the exact joints
+    noise = seen[0] - batch["joints"]
+    assert 0.009 < float(noise.std()) < 0.011 and abs(float(noise.mean())) < 0.002  # 360 draws
+    assert torch.equal(seen[1], batch["joints"])
+    assert torch.equal(targets[0], targets[1])  # the head's targets are the exact joints either way
+    with pytest.raises(ValueError, match="prefix_noise"):
+        RigAnything.from_preset("tiny", prefix_noise=-0.1)
