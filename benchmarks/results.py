@@ -47,7 +47,7 @@ from rig_lightning.data import ExampleConfig, collate, resolve_datasets
 from rig_lightning.data.examples import key_generator, make_example
 from rig_lightning.evaluate import evaluate
 from rig_lightning.export import CONFIG_FILE, load_model, read_checkpoint, shipped_model_dir
-from rig_lightning.model import PRESETS
+from rig_lightning.model import PRESETS, RigAnythingConfig
 from rig_lightning.io.shards import decode_sample
 from rig_lightning.viz import figure_to_png, skeleton_figure
 
@@ -62,10 +62,12 @@ RECIPE_STEPS = 6000  # the shipped run's trainer.max_steps
 
 def recipe_as_shipped() -> list[str]:
     """The CLI overrides that turn the recipe's `small` network into the shipped model's: the
-    fields of its config.json that differ from the preset. The shipped model (and so the
-    committed report) predates the joint pointer and the 128-point network of `small`, and every
-    run of the report trains the recipe as the shipped model was trained."""
-    shipped = json.loads((shipped_model_dir() / CONFIG_FILE).read_text())
+    fields of its config (config.json, with the defaults of fields it predates, as it loads)
+    that differ from the preset. The shipped model (and so the committed report) predates the
+    joint pointer, the 128-point network and the noisy prefix of `small`, and every run of the
+    report trains the recipe as the shipped model was trained."""
+    saved = json.loads((shipped_model_dir() / CONFIG_FILE).read_text())
+    shipped = dataclasses.asdict(RigAnythingConfig(**saved))
     preset = dataclasses.asdict(PRESETS["small"])
     return [f"--model.network.{name}={json.dumps(value)}" for name, value in shipped.items()
             if value != preset[name]]

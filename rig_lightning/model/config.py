@@ -109,6 +109,7 @@ PRESETS: dict[str, RigAnythingConfig] = {
         diffusion_target="v",  # half the minutes of eps to a given CD-J2J early in training
         joint_scale=16.0,  # the pointer's offsets (~0.03) then have about unit scale
         joint_pointer=True,  # docs/learning_speed.md: better than random surface points in 6 minutes
+        prefix_noise=0.01,  # ahead of no noise at most validations (docs/learning_speed.md, section 10)
     ),
     "tiny": RigAnythingConfig(
         num_points=64,
