@@ -20,6 +20,6 @@ network:
   diffusion_batch_mul: 4
   diffusion_target: v
   joint_pointer: true  # choose an input point (or the end), then the joint's offset from it
-  prefix_noise: 0.01  # training only: noise on the joints the skeleton tokens see (learning_speed.md, section 10)
+  prefix_noise: 0.01  # training only: noise on the joints the skeleton tokens see (learning_speed.md, sections 10-11)
 lr: 1.0e-3  # the small network trains faster at 1e-3 than at 3e-4 (docs/learning_speed.md)
 temperature: 0.7  # validation's generation: IoU +0.04 to +0.07 over 1.0 (docs/learning_speed.md, section 7)

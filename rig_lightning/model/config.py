@@ -109,7 +109,8 @@ PRESETS: dict[str, RigAnythingConfig] = {
         diffusion_target="v",  # half the minutes of eps to a given CD-J2J early in training
         joint_scale=16.0,  # the pointer's offsets (~0.03) then have about unit scale
         joint_pointer=True,  # docs/learning_speed.md: better than random surface points in 6 minutes
-        prefix_noise=0.01,  # ahead of no noise at most validations (docs/learning_speed.md, section 10)
+        prefix_noise=0.01,  # free per step; ahead of none with one seed, level with another
+        #                     (docs/learning_speed.md, sections 10 and 11)
     ),
     "tiny": RigAnythingConfig(
         num_points=64,
