@@ -46,8 +46,9 @@ from data_tools.synth.generate import CATEGORIES, run_synth
 from rig_lightning.data import ExampleConfig, collate, resolve_datasets
 from rig_lightning.data.examples import key_generator, make_example
 from rig_lightning.evaluate import evaluate
-from rig_lightning.export import CONFIG_FILE, load_model, read_checkpoint, shipped_model_dir
-from rig_lightning.model import PRESETS, RigAnythingConfig
+from rig_lightning.export import (CONFIG_FILE, config_from_dict, load_model, read_checkpoint,
+                                  shipped_model_dir)
+from rig_lightning.model import PRESETS
 from rig_lightning.io.shards import decode_sample
 from rig_lightning.viz import figure_to_png, skeleton_figure
 
@@ -66,8 +67,8 @@ def recipe_as_shipped() -> list[str]:
     that differ from the preset. The shipped model (and so the committed report) predates the
     joint pointer, the 128-point network and the noisy prefix of `small`, and every run of the
     report trains the recipe as the shipped model was trained."""
-    saved = json.loads((shipped_model_dir() / CONFIG_FILE).read_text())
-    shipped = dataclasses.asdict(RigAnythingConfig(**saved))
+    path = shipped_model_dir() / CONFIG_FILE
+    shipped = dataclasses.asdict(config_from_dict(json.loads(path.read_text()), path))
     preset = dataclasses.asdict(PRESETS["small"])
     return [f"--model.network.{name}={json.dumps(value)}" for name, value in shipped.items()
             if value != preset[name]]
