@@ -46,7 +46,7 @@ def stage_costs(urls: list[str], config: ExampleConfig, repeats: int = 3) -> Non
     decode_ms = (time.perf_counter() - start) / len(assets) * 1e3
     costs = {"decode": decode_ms}
     for name, probability in (("example, rest pose", 0.0), ("example, posed", 1.0)):
-        posed = ExampleConfig(config.num_points, config.max_joints, True, probability, config.max_angle)
+        posed = ExampleConfig(config.num_points, config.max_joints, "random", probability, config.max_angle)
         start = time.perf_counter()
         examples = [make_example(asset, posed, rng) for asset in assets]
         costs[name] = (time.perf_counter() - start) / len(assets) * 1e3
@@ -103,13 +103,13 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, default=3, help="interleaved timing rounds")
     args = parser.parse_args()
     preset = RigAnything.from_preset("small").config
-    augmented = ExampleConfig(preset.num_points, preset.max_joints, True, 1.0, 45.0)
+    augmented = ExampleConfig(preset.num_points, preset.max_joints, "random", 1.0, 45.0)
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
           f"torch {torch.__version__}, {torch.get_num_threads()} threads")
     with tempfile.TemporaryDirectory() as scratch:
         urls = resolve_urls(str(dataset_dir(args, Path(scratch))), "train")
         stage_costs(urls, augmented)
-        rest = ExampleConfig(preset.num_points, preset.max_joints, True, 0.0, 45.0)
+        rest = ExampleConfig(preset.num_points, preset.max_joints, "random", 0.0, 45.0)
         batch = next(iter(TrainStream([urls], augmented, args.batch_size, seed=1, batches_per_epoch=1)))
         meters = {
             "posed": stream_rates(urls, augmented, args.batch_size, args.batches),

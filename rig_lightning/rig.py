@@ -59,12 +59,14 @@ def check_tree(parents: np.ndarray) -> int:
     return int(roots[0])
 
 
-def bfs_order(parents: np.ndarray, rng: np.random.Generator | None = None) -> np.ndarray:
+def bfs_order(parents: np.ndarray, rng: np.random.Generator | None = None,
+              key: np.ndarray | None = None) -> np.ndarray:
     """Breadth-first order of the joints, starting at the root.
 
-    Siblings are visited in increasing index when `rng` is None, else in a random order drawn
-    from `rng` (the paper's random sibling order). Returns `order` with `order[new] = old`;
-    joints unreachable from the root (cycles) are left out.
+    Siblings are visited in increasing index by default; in a random order drawn from `rng` when
+    it is given (the paper's random sibling order); in increasing `key` (one value per joint,
+    ties by index) when that is given. Returns `order` with `order[new] = old`; joints
+    unreachable from the root (cycles) are left out.
     """
     children = children_of(parents)
     roots = [j for j, p in enumerate(parents) if p < 0]
@@ -76,6 +78,8 @@ def bfs_order(parents: np.ndarray, rng: np.random.Generator | None = None) -> np
         kids = children[joint]
         if rng is not None and len(kids) > 1:
             kids = [kids[i] for i in rng.permutation(len(kids))]
+        elif key is not None:
+            kids = sorted(kids, key=lambda kid: key[kid])
         queue.extend(kids)
     return np.asarray(order, dtype=np.int64)
 

@@ -102,6 +102,13 @@ def test_random_sibling_orders_are_valid_and_cover_every_order():
     assert firsts == {tuple(f"joint_{k}" for k in p) for p in itertools.permutations([1, 2, 3])}
 
 
+def test_bfs_order_by_key_sorts_each_parents_children():
+    # root 0's children 1, 2, 3 with keys 0.5, 0.9, 0.1 -> 3, 1, 2; joint 1's children 4, 5 with
+    # equal keys stay in index order; BFS then visits 3's child 6 before 1's children
+    key = np.array([0.0, 0.5, 0.9, 0.1, 0.3, 0.3, 0.0])
+    assert list(bfs_order(PARENTS, key=key)) == [0, 3, 1, 2, 6, 4, 5]
+
+
 def test_bfs_order_skips_cycles():
     assert list(bfs_order(np.array([-1, 2, 1]))) == [0]
 

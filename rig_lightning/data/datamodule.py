@@ -75,6 +75,8 @@ class RigDataModule(L.LightningDataModule):
             no shuffling beyond the shard order).
         pose_probability: chance that a training sample is randomly posed.
         max_angle: largest rotation per joint of the pose augmentation, in degrees.
+        sibling_order: the training skeletons' BFS sibling order: "random" (the paper's),
+            "index" (as stored) or "spatial" (along `examples.SPATIAL_AXIS`; then evaluation's too).
         seed: seeds all randomness: training from (seed, rank, worker, epoch), evaluation from
             (seed, asset key).
         resampled: draw training shards with replacement on every rank (True), or give every
@@ -96,6 +98,7 @@ class RigDataModule(L.LightningDataModule):
         shuffle_buffer: int = 256,
         pose_probability: float = 0.5,
         max_angle: float = 45.0,
+        sibling_order: str = "random",
         seed: int = 0,
         resampled: bool = True,
     ):
@@ -106,8 +109,11 @@ class RigDataModule(L.LightningDataModule):
         self.specs = {"train": train, "val": val, "test": test}
         self.train_weights = train_weights
         # Built here so that a bad value fails when the CLI builds the module.
-        self.train_config = ExampleConfig(num_points, max_joints, True, pose_probability, max_angle)
-        self.eval_config = ExampleConfig(num_points, max_joints)
+        self.train_config = ExampleConfig(num_points, max_joints, sibling_order, pose_probability,
+                                          max_angle)
+        # evaluation is deterministic: a spatial order stays, a random one becomes index order
+        self.eval_config = ExampleConfig(num_points, max_joints,
+                                         "spatial" if sibling_order == "spatial" else "index")
         self.batch_size = batch_size
         self.num_workers = num_workers
         self.batches_per_epoch = batches_per_epoch

@@ -2,7 +2,9 @@
 
 The steps for one asset (docs/data_pipeline.md):
 
-1. BFS serialisation of the rig, siblings in random order (training) or index order (eval);
+1. BFS serialisation of the rig, siblings in random order (training), index order (eval) or
+   spatial order (`sibling_order="spatial"`: by position along `SPATIAL_AXIS`, measured on the
+   joints the network sees, so after step 3, when it reorders the example once more);
 2. `num_points` area-weighted surface samples with face normals and interpolated skin weights;
 3. with probability `pose_probability` (training only) the paper's pose augmentation: a random
    rotation of up to `max_angle` degrees per joint, applied down the tree to the samples by
@@ -22,7 +24,14 @@ import torch
 
 from rig_lightning.data.sampling import sample_surface
 from rig_lightning.io.shards import Asset
-from rig_lightning.rig import Frame, bfs_order, pose_augment
+from rig_lightning.rig import Frame, bfs_order, pose_augment, reindex_parents
+
+
+SIBLING_ORDERS = ("index", "random", "spatial")
+# The spatial order's key: x (the creature's left) first, then up, then forward (the synthetic
+# creatures' and glTF's axes). Left and right siblings differ most along x; siblings on the
+# mirror plane (a neck and a tail) differ along y and z, which then decide.
+SPATIAL_AXIS = np.array([1.0, 0.5, 0.25])
 
 
 class TooManyJoints(ValueError):
@@ -35,12 +44,14 @@ class ExampleConfig:
 
     num_points: int = 512
     max_joints: int = 64
-    random_order: bool = False  # random sibling order in the BFS serialisation
+    sibling_order: str = "index"  # in the BFS serialisation: one of SIBLING_ORDERS
     pose_probability: float = 0.0
     max_angle: float = 45.0  # degrees
     keep_mesh: bool = False  # carry the (unposed) mesh too, for metrics on its vertices
 
     def __post_init__(self) -> None:
+        if self.sibling_order not in SIBLING_ORDERS:
+            raise ValueError(f"sibling_order {self.sibling_order!r} must be one of {SIBLING_ORDERS}")
         if self.num_points < 1 or self.max_joints < 1:
             raise ValueError(f"num_points ({self.num_points}) and max_joints ({self.max_joints}) must be >= 1")
         if not 0 <= self.pose_probability <= 1 or self.max_angle < 0:
@@ -79,7 +90,7 @@ def make_example(asset: Asset, config: ExampleConfig, rng: np.random.Generator) 
     if rig.num_joints > config.max_joints:
         raise TooManyJoints(f"{rig.num_joints} joints, more than max_joints={config.max_joints}")
     rig.validate(num_vertices=len(asset.vertices))
-    order = bfs_order(rig.parents, rng if config.random_order else None)
+    order = bfs_order(rig.parents, rng if config.sibling_order == "random" else None)
     rig = rig.reordered(order)
     if asset.feature_size is None:
         feature_size = np.full(rig.num_joints, np.nan, np.float32)
@@ -93,17 +104,23 @@ def make_example(asset: Asset, config: ExampleConfig, rng: np.random.Generator) 
         # give its exact frame but costs V instead of L rows of skinning (see the docs).
         frame = Frame.of(points)
         points, joints, scale = frame.to_unit(points), frame.to_unit(joints), frame.scale
+    parents, vertex_skin = rig.parents, rig.weights
+    if config.sibling_order == "spatial":
+        spatial = bfs_order(parents, key=np.asarray(joints) @ SPATIAL_AXIS)  # spatial[new] = bfs
+        joints, parents = joints[spatial], reindex_parents(parents, spatial)
+        skin, vertex_skin = skin[:, spatial], vertex_skin[:, spatial]
+        feature_size, order = feature_size[spatial], order[spatial]
     return Example(
         key=asset.key,
         points=points,
         normals=normals,
         joints=np.asarray(joints, np.float32),
-        parents=rig.parents,
+        parents=parents,
         skin=skin,
         feature_size=(feature_size * scale).astype(np.float32),
         order=order,
         scale=float(scale),
-        mesh=(asset.vertices, asset.faces, rig.weights) if config.keep_mesh else None,
+        mesh=(asset.vertices, asset.faces, vertex_skin) if config.keep_mesh else None,
     )
 
 

@@ -6,8 +6,11 @@ import torch
 from torch.utils.data import DataLoader
 
 from rig_lightning.data import RigDataModule, SkipReport
+from rig_lightning.data.examples import SPATIAL_AXIS
 
-from .data_assets import fake_trainer, shard_of_keys
+from rig_lightning.io.shards import DatasetWriter
+
+from .data_assets import fake_trainer, make_asset, shard_of_keys, tree_skeleton
 
 
 class KeyRecorder(L.LightningModule):
@@ -65,3 +68,29 @@ def test_spawned_workers_split_by_the_rank_setup_published(dataset):
     module.teardown("validate")
     owner = shard_of_keys(directory, "val")
     assert sorted(keys) == sorted(key for key, shard in owner.items() if shard in ("val-000001.tar", "val-000003.tar"))
+
+
+
+def test_a_spatial_sibling_order_holds_for_training_and_evaluation(tmp_path):
+    with DatasetWriter(tmp_path, shard_size=2) as writer:  # branching skeletons
+        for index in range(8):
+            asset = make_asset(f"tree_{index}", *tree_skeleton(), bend=0.05 * index)
+            writer.write(asset, "train" if index < 4 else "val")
+    kwargs = dict(train=str(tmp_path), val=str(tmp_path), num_points=16, max_joints=8,
+                  batch_size=2, num_workers=0, batches_per_epoch=2)
+    spatial = RigDataModule(**kwargs, sibling_order="spatial")
+    stored = RigDataModule(**kwargs)  # random for training, index order for evaluation
+    for module in (spatial, stored):
+        module.trainer = fake_trainer()
+        module.setup("fit")
+    axis = torch.tensor(SPATIAL_AXIS, dtype=torch.float32)
+    for batch in [*spatial.train_dataloader(), *spatial.val_dataloader()]:
+        for joints, parents in zip(batch["joints"], batch["parents"]):
+            for parent in range(8):
+                children = torch.nonzero(parents == parent)[:, 0]
+                assert (children.diff() == 1).all() and (joints[children] @ axis).diff().ge(0).all()
+    # evaluation draws the same samples either way: the same joints, the tree's in another order
+    for ours, theirs in zip(spatial.val_dataloader(), stored.val_dataloader()):
+        assert torch.equal(ours["points"], theirs["points"])
+        assert torch.equal(ours["joints"].sort(1).values, theirs["joints"].sort(1).values)
+        assert not torch.equal(ours["joints"], theirs["joints"])

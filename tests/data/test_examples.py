@@ -3,11 +3,18 @@ import numpy as np
 import pytest
 import torch
 
-from rig_lightning.data.examples import ExampleConfig, TooManyJoints, collate, key_generator, make_example
+from rig_lightning.data.examples import (
+    SPATIAL_AXIS,
+    ExampleConfig,
+    TooManyJoints,
+    collate,
+    key_generator,
+    make_example,
+)
 
 from .data_assets import chain_asset, make_asset, star_skeleton, tree_skeleton
 
-TRAIN = ExampleConfig(num_points=256, max_joints=16, random_order=True, pose_probability=1.0, max_angle=45.0)
+TRAIN = ExampleConfig(num_points=256, max_joints=16, sibling_order="random", pose_probability=1.0, max_angle=45.0)
 EVAL = ExampleConfig(num_points=256, max_joints=16)
 
 
@@ -48,6 +55,36 @@ def test_evaluation_uses_the_index_order_and_no_augmentation():
     assert np.allclose(example.feature_size, asset.feature_size)
 
 
+@pytest.mark.parametrize("pose_probability", [0.0, 1.0])
+def test_spatial_order_sorts_siblings_along_the_axis_of_the_joints_seen(pose_probability):
+    asset = make_asset("tree", *tree_skeleton())
+    configs = [ExampleConfig(num_points=64, max_joints=16, sibling_order=order, keep_mesh=True,
+                             pose_probability=pose_probability) for order in ("index", "spatial")]
+    for seed in range(10):
+        # the same draws (the order draws none): the same example up to the joints' order
+        index, spatial = (make_example(asset, c, np.random.default_rng(seed)) for c in configs)
+        assert_bfs(spatial.parents)
+        key = spatial.joints @ SPATIAL_AXIS
+        for parent in range(len(spatial.parents)):
+            children = np.flatnonzero(spatial.parents == parent)
+            assert (np.diff(children) == 1).all() and (np.diff(key[children]) >= 0).all()
+        assert np.array_equal(index.order, np.arange(8))
+        assert np.allclose(spatial.joints, index.joints[spatial.order])
+        assert np.allclose(spatial.skin, index.skin[:, spatial.order])
+        assert np.allclose(spatial.mesh[2], index.mesh[2][:, spatial.order])
+        assert np.allclose(spatial.feature_size, index.feature_size[spatial.order])
+        # the same tree: every (child, parent) pair of stored joints survives
+        pairs = lambda e: {(e.order[k], e.order[p]) for k, p in enumerate(e.parents) if p >= 0}  # noqa: E731
+        assert pairs(spatial) == pairs(index)
+    # the tree's order does change (else this test would not see the reordering)
+    assert not np.array_equal(spatial.order, index.order)
+
+
+def test_an_unknown_sibling_order_is_refused():
+    with pytest.raises(ValueError, match="sibling_order 'sorted'"):
+        ExampleConfig(sibling_order="sorted")
+
+
 def test_pose_augmentation_keeps_bone_lengths_up_to_the_renormalisation_scale():
     asset = make_asset("tree", *tree_skeleton())
     rng = np.random.default_rng(3)
@@ -69,7 +106,7 @@ def test_pose_augmentation_keeps_bone_lengths_up_to_the_renormalisation_scale():
 
 def test_pose_probability_zero_keeps_the_rest_pose():
     asset = chain_asset(4)
-    config = ExampleConfig(num_points=64, max_joints=16, random_order=True, pose_probability=0.0)
+    config = ExampleConfig(num_points=64, max_joints=16, sibling_order="random", pose_probability=0.0)
     example = make_example(asset, config, np.random.default_rng(0))
     assert example.scale == 1.0 and np.allclose(example.joints, asset.rig.joints)
 
