@@ -14,7 +14,7 @@ import torch
 from lightning.pytorch.callbacks import Callback
 from torch.utils.data import DataLoader
 
-from rig_lightning.data.examples import ExampleConfig
+from rig_lightning.data.examples import ExampleConfig, SiblingOrder
 from rig_lightning.data.sources import resolve_datasets
 from rig_lightning.data.streams import REASONS, EvalStream, TrainStream
 
@@ -98,7 +98,7 @@ class RigDataModule(L.LightningDataModule):
         shuffle_buffer: int = 256,
         pose_probability: float = 0.5,
         max_angle: float = 45.0,
-        sibling_order: str = "random",
+        sibling_order: SiblingOrder = "random",
         seed: int = 0,
         resampled: bool = True,
     ):

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import hashlib
 from dataclasses import dataclass
+from typing import Literal, get_args
 
 import numpy as np
 import torch
@@ -27,7 +28,8 @@ from rig_lightning.io.shards import Asset
 from rig_lightning.rig import Frame, bfs_order, pose_augment, reindex_parents
 
 
-SIBLING_ORDERS = ("index", "random", "spatial")
+SiblingOrder = Literal["index", "random", "spatial"]
+SIBLING_ORDERS = get_args(SiblingOrder)
 # The spatial order's key: x (the creature's left) first, then up, then forward (the synthetic
 # creatures' and glTF's axes). Left and right siblings differ most along x; siblings on the
 # mirror plane (a neck and a tail) differ along y and z, which then decide.
@@ -44,7 +46,7 @@ class ExampleConfig:
 
     num_points: int = 512
     max_joints: int = 64
-    sibling_order: str = "index"  # in the BFS serialisation: one of SIBLING_ORDERS
+    sibling_order: SiblingOrder = "index"  # in the BFS serialisation
     pose_probability: float = 0.0
     max_angle: float = 45.0  # degrees
     keep_mesh: bool = False  # carry the (unposed) mesh too, for metrics on its vertices
