@@ -1,11 +1,12 @@
 """How generated skeletons differ from the ground truth: by category, and in near-duplicate joints.
 
     python benchmarks/generated_skeletons.py CKPT [--data data/synth2k] [--split val]
-                                             [--shapes 110] [--temperature 0.6] [--drop R ...]
-                                             [--out FILE]
+                                             [--shapes 110] [--temperature 0.2]
+                                             [--pointer-temperature 0.6] [--drop R ...] [--out FILE]
 
 Generates skeletons for the first `--shapes` shapes of the split as validation does (batches of
-16 in the stream's order, each batch with a generator seeded 0, at `--temperature`) and prints:
+16 in the stream's order, each batch with a generator seeded 0, at `--temperature` for the
+diffusion noise and `--pointer-temperature` for the joint pointer's choice) and prints:
 - per category (the assets' `category`): shapes, mean joint counts of the ground truth (G) and
   of the generated skeletons (P), mean |P - G|, the share of shapes more than 3 joints short and
   long, and the mean joint IoU (shared/design/METRICS.md);
@@ -86,8 +87,8 @@ def categories(data: str, split: str) -> dict[str, str]:
 
 
 @torch.no_grad()
-def compare(model, stream, shapes: int, temperature: float, category: dict[str, str],
-            drop: list[float]) -> str:
+def compare(model, stream, shapes: int, temperatures: tuple[float, float],
+            category: dict[str, str], drop: list[float]) -> str:
     """The tables of the module docstring, as markdown."""
     by_category = defaultdict(list)  # category -> [(G, P, IoU)]
     duplicates = {"generated": Counter(), "ground truth": Counter()}
@@ -98,7 +99,8 @@ def compare(model, stream, shapes: int, temperature: float, category: dict[str, 
         count = min(len(batch["points"]), shapes - done)
         points, normals = batch["points"][:count], batch["normals"][:count]
         predicted = model.generate(points, normals, max_joints=model.config.max_joints,
-                                   temperature=temperature, generator=torch.Generator().manual_seed(0))
+                                   temperature=temperatures[0], pointer_temperature=temperatures[1],
+                                   generator=torch.Generator().manual_seed(0))
         for i, skeleton in enumerate(predicted):
             gt_joints, gt_parents, tolerance = (x.numpy() for x in unpad(batch, i))
             joints, parents = skeleton.joints.numpy(), skeleton.parents.numpy()
@@ -146,7 +148,8 @@ def main() -> None:
     parser.add_argument("--data", default="data/synth2k")
     parser.add_argument("--split", default="val")
     parser.add_argument("--shapes", type=int, default=110)
-    parser.add_argument("--temperature", type=float, default=0.6)
+    parser.add_argument("--temperature", type=float, default=0.2)
+    parser.add_argument("--pointer-temperature", type=float, default=0.6)
     parser.add_argument("--drop", type=float, nargs="*", default=[], metavar="R")
     parser.add_argument("--out", type=Path, default=None, help="also write the tables here")
     args = parser.parse_args()
@@ -154,10 +157,10 @@ def main() -> None:
     model = load_model(args.checkpoint).eval()
     config = ExampleConfig(model.config.num_points, model.config.max_joints)
     stream = EvalStream(args.split, resolve_datasets(args.data, args.split), config, 16, 0)
-    report = compare(model, stream, args.shapes, args.temperature, categories(args.data, args.split),
-                     args.drop)
+    report = compare(model, stream, args.shapes, (args.temperature, args.pointer_temperature),
+                     categories(args.data, args.split), args.drop)
     heading = (f"{args.checkpoint}: first {args.shapes} shapes of {args.data} ({args.split}), "
-               f"temperature {args.temperature}")
+               f"temperature {args.temperature}, pointer temperature {args.pointer_temperature}")
     print(heading + "\n\n" + report)
     if args.out:
         args.out.write_text(heading + "\n\n" + report + "\n")

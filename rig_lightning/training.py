@@ -60,7 +60,8 @@ class RigLightningModule(L.LightningModule):
         warmup_steps, min_lr_ratio: linear warmup, then cosine decay over the run's steps.
         generation_shapes: shapes per rank and validation epoch that are rigged by real
             generation and scored with the metrics (all shapes get the losses).
-        temperature, num_samples: generation settings for those shapes.
+        temperature, pointer_temperature, num_samples: generation settings for those shapes
+            (the diffusion noise's and the joint pointer's temperatures, None: the same).
         picture_shapes: shapes drawn in the per-epoch picture (0: no picture).
         loss_weights: factors of the loss terms in the objective, by name (joint, pointer,
             connect, skinning); a term not named keeps 1, the paper's plain sum.
@@ -76,6 +77,7 @@ class RigLightningModule(L.LightningModule):
         min_lr_ratio: float = 0.1,
         generation_shapes: int = 16,
         temperature: float = 1.0,
+        pointer_temperature: float | None = None,
         num_samples: int = 1,
         picture_shapes: int = 3,
         loss_weights: dict[str, float] | None = None,
@@ -184,13 +186,16 @@ class RigLightningModule(L.LightningModule):
             self._score_generation({k: v[:count] for k, v in batch.items()}, stage)
             self._generated_shapes += count
 
+    def _generation_settings(self) -> dict:
+        return {key: self.hparams[key] for key in ("temperature", "pointer_temperature", "num_samples")}
+
     @torch.no_grad()
     def _score_generation(self, batch: dict, stage: str) -> None:
         points, normals = batch["points"], batch["normals"]
         generator = torch.Generator(device=points.device).manual_seed(0)
         predicted = self.network.generate(
-            points, normals, max_joints=self.network.config.max_joints, temperature=self.hparams.temperature,
-            num_samples=self.hparams.num_samples, generator=generator,
+            points, normals, max_joints=self.network.config.max_joints, generator=generator,
+            **self._generation_settings(),
         )
         gt = [unpad(batch, i) for i in range(len(points))]
         gt_joints, gt_parents, tolerance = zip(*gt)
@@ -259,7 +264,7 @@ class RigLightningModule(L.LightningModule):
     def predict_step(self, batch: dict, batch_idx: int) -> list[dict]:
         skeletons = self.network.generate(
             batch["points"], batch["normals"], max_joints=self.network.config.max_joints,
-            temperature=self.hparams.temperature, num_samples=self.hparams.num_samples,
+            **self._generation_settings(),
         )
         weights = self.network.skinning(batch["points"], batch["normals"], skeletons)
         return [

@@ -22,4 +22,7 @@ network:
   joint_pointer: true  # choose an input point (or the end), then the joint's offset from it
   prefix_noise: 0.01  # training only: noise on the joints the skeleton tokens see (learning_speed.md, sections 10-11)
 lr: 1.0e-3  # the small network trains faster at 1e-3 than at 3e-4 (docs/learning_speed.md)
-temperature: 0.6  # validation's generation: above 0.7 and 1.0 in IoU (docs/learning_speed.md, sections 7 and 12)
+# validation's generation: the diffusion noise at 0.2, the joint pointer's choice at 0.6
+# (docs/learning_speed.md, sections 7, 12 and 13)
+temperature: 0.2
+pointer_temperature: 0.6

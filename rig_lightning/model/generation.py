@@ -95,7 +95,8 @@ class _RecomputedContext:
 def generate(model, points: Tensor, normals: Tensor | None, *, max_joints: int = 64,
              min_joints: int = 0, temperature: float = 1.0, num_samples: int = 1,
              generator: torch.Generator | None = None, use_kv_cache: bool = True,
-             return_all: bool = False) -> list[Skeleton] | list[list[Skeleton]]:
+             return_all: bool = False, pointer_temperature: float | None = None,
+             ) -> list[Skeleton] | list[list[Skeleton]]:
     """Sample skeletons for (B, L, 3) points and normals (model input frame).
 
     Returns B skeletons; each has between max(min_joints, 1) and max_joints joints, root first,
@@ -103,7 +104,8 @@ def generate(model, points: Tensor, normals: Tensor | None, *, max_joints: int =
     num_samples > 1, each shape gets num_samples candidates and the one with the highest `score`
     (mean log-probability of its connectivity choices) is returned; `return_all=True` returns
     all candidates instead, as B lists of num_samples. `temperature` scales the noise of the
-    diffusion steps (MAR's temperature) and divides the joint pointer's logits.
+    diffusion steps (MAR's temperature); `pointer_temperature` divides the joint pointer's
+    logits (None: `temperature`).
     """
     limit = model.config.max_joints
     if max_joints < 1 or not 0 <= min_joints <= max_joints or min_joints > limit:
@@ -116,7 +118,7 @@ def generate(model, points: Tensor, normals: Tensor | None, *, max_joints: int =
     n = len(shape_tokens) * num_samples
     min_count = torch.full((n,), min_joints, dtype=torch.long, device=points.device)
     skeletons = _autoregress(model, ctx, points.repeat_interleave(num_samples, dim=0), max_joints,
-                             min_count, temperature, generator)
+                             min_count, temperature, pointer_temperature, generator)
     groups = [skeletons[b * num_samples : (b + 1) * num_samples] for b in range(n // num_samples)]
     if return_all:
         return groups
@@ -142,13 +144,13 @@ def predict_parents(model, points: Tensor, normals: Tensor | None,
         given[b, : len(j)] = j.to(points)
     shape_tokens = model.shape_tokenizer(points, normals)  # (B, L, d)
     ctx = _CachedContext(model, shape_tokens, 1, shape_tokens.shape[1] + kmax)
-    skeletons = _autoregress(model, ctx, points, kmax, counts, 1.0, None, given=given)
+    skeletons = _autoregress(model, ctx, points, kmax, counts, 1.0, None, None, given=given)
     return [s.parents for s in skeletons]
 
 
 def _autoregress(model, ctx, points: Tensor, max_joints: int, min_count: Tensor,
-                 temperature: float, generator: torch.Generator | None,
-                 given: Tensor | None = None) -> list[Skeleton]:
+                 temperature: float, pointer_temperature: float | None,
+                 generator: torch.Generator | None, given: Tensor | None = None) -> list[Skeleton]:
     """The generation loop for n = len(min_count) sequences; see the module docstring.
 
     points (n, L, 3): each sequence's input points (for the joint pointer). min_count (n,): the
@@ -169,7 +171,8 @@ def _autoregress(model, ctx, points: Tensor, max_joints: int, min_count: Tensor,
     z = ctx.start()  # (n, d) = Z_0
     for k in range(max_joints):
         if given is None:
-            j = model.sample_joint(z, ctx.shape, points, temperature, generator)  # (n, 3)
+            j = model.sample_joint(z, ctx.shape, points, temperature, generator,
+                                   pointer_temperature)  # (n, 3)
         else:
             j = given[:, k]
             alive &= k < min_count  # a given skeleton ends after its own joints

@@ -117,20 +117,22 @@ class RigAnything(nn.Module):
         return self.fuse(torch.cat([context, tok.embed_joint(joints), pos], dim=-1))
 
     def sample_joint(self, context: Tensor, shape: Tensor | None, points: Tensor,
-                     temperature: float, generator: torch.Generator | None) -> Tensor:
+                     temperature: float, generator: torch.Generator | None,
+                     pointer_temperature: float | None = None) -> Tensor:
         """One joint (n, 3) per (n, d) context, given the (n, L, d) shape features and (n, L, 3)
         points of its sequence (the features may be None without a joint pointer).
 
         With a pointer, random numbers in order: the choice of point (n draws), then the joint
-        head's. `temperature` divides the pointer's logits (0: the most likely candidate) and
-        scales the diffusion noise.
+        head's. `temperature` scales the diffusion noise; `pointer_temperature` (None: the same)
+        divides the pointer's logits (0: the most likely candidate).
         """
         if self.pointer is None:  # the head's sample is the joint itself
             return self.joint_head.sample(context, temperature, generator)
         rows = torch.arange(len(context), device=context.device)
         logits = self.pointer.logits(context[:, None], shape)[:, 0]  # (n, L + 1)
-        if temperature > 0:
-            probs = (logits / temperature).softmax(-1)
+        pointer_temperature = temperature if pointer_temperature is None else pointer_temperature
+        if pointer_temperature > 0:
+            probs = (logits / pointer_temperature).softmax(-1)
             choice = torch.multinomial(probs, 1, generator=generator)[:, 0]  # (n,)
         else:
             choice = logits.argmax(-1)
@@ -230,14 +232,17 @@ class RigAnything(nn.Module):
     def generate(self, points: Tensor, normals: Tensor | None, *, max_joints: int = 64,
                  min_joints: int = 0, temperature: float = 1.0, num_samples: int = 1,
                  generator: torch.Generator | None = None, use_kv_cache: bool = True,
-                 return_all: bool = False) -> list[Skeleton] | list[list[Skeleton]]:
+                 return_all: bool = False, pointer_temperature: float | None = None,
+                 ) -> list[Skeleton] | list[list[Skeleton]]:
         """Sample one skeleton per shape from (B, L, 3) points and normals (model input frame).
 
-        See `generation.generate` for the rules (stop, min/max joints, best of `num_samples`).
+        See `generation.generate` for the rules (stop, min/max joints, best of `num_samples`,
+        the temperatures).
         """
         return generation.generate(
             self, points, normals, max_joints=max_joints, min_joints=min_joints,
-            temperature=temperature, num_samples=num_samples, generator=generator,
+            temperature=temperature, pointer_temperature=pointer_temperature,
+            num_samples=num_samples, generator=generator,
             use_kv_cache=use_kv_cache, return_all=return_all,
         )
 

@@ -69,3 +69,9 @@ def test_sampled_joint_is_the_chosen_point_plus_the_head_offset_or_the_end():
     offset = model.joint_head.sample(conditioned, 0.0, torch.Generator().manual_seed(5))
     torch.testing.assert_close(greedy[:2], points[[0, 1], [2, 3]] + offset[:2])
     torch.testing.assert_close(greedy[2], torch.tensor(END_JOINT))
+    # the pointer's own temperature: 0 takes the choice without a draw, and the head's noise
+    # keeps temperature 1, so the head's draws come first from the generator
+    greedy_choice = model.sample_joint(context, shape, points, 1.0, torch.Generator().manual_seed(5),
+                                       pointer_temperature=0.0)
+    offset = model.joint_head.sample(conditioned, 1.0, torch.Generator().manual_seed(5))
+    torch.testing.assert_close(greedy_choice[:2], points[[0, 1], [2, 3]] + offset[:2])
