@@ -54,25 +54,23 @@ def relation(parents: np.ndarray, joint: int, earlier: int) -> str:
     return "other"
 
 
-def near_duplicates(joints: np.ndarray, parents: np.ndarray, radius: float) -> Counter:
-    """Joints within `radius` of an earlier joint, by the relation of the nearest such one."""
-    found = Counter()
+def nearest_earlier(joints: np.ndarray, parents: np.ndarray):
+    """For every joint but the root: (joint, distance to the nearest earlier joint, its relation)."""
     for joint in range(1, len(joints)):
         distance = np.linalg.norm(joints[:joint] - joints[joint], axis=1)
         earlier = int(distance.argmin())
-        if distance[earlier] < radius:
-            found[relation(parents, joint, earlier)] += 1
-    return found
+        yield joint, distance[earlier], relation(parents, joint, earlier)
+
+
+def near_duplicates(joints: np.ndarray, parents: np.ndarray, radius: float) -> Counter:
+    """Joints within `radius` of an earlier joint, by the relation of the nearest such one."""
+    return Counter(kind for _, distance, kind in nearest_earlier(joints, parents) if distance < radius)
 
 
 def without_other_duplicates(joints: np.ndarray, parents: np.ndarray, radius: float) -> np.ndarray:
     """The joints less those within `radius` of an earlier joint of another branch."""
-    keep = [0]
-    for joint in range(1, len(joints)):
-        distance = np.linalg.norm(joints[:joint] - joints[joint], axis=1)
-        earlier = int(distance.argmin())
-        if distance[earlier] >= radius or relation(parents, joint, earlier) != "other":
-            keep.append(joint)
+    keep = [0] + [joint for joint, distance, kind in nearest_earlier(joints, parents)
+                  if distance >= radius or kind != "other"]
     return joints[keep]
 
 
