@@ -168,3 +168,27 @@ def test_loss_weights_scale_their_terms_and_reject_unknown_names():
     torch.testing.assert_close(weighted["loss"], terms["joint"] + terms["pointer"] + 2 * terms["connect"])
     with pytest.raises(ValueError, match=r"unknown loss terms \['skin'\]"):
         RigLightningModule(network, loss_weights={"skin": 0.5})
+
+
+def test_predict_samples_with_the_module_temperatures():
+    """predict_step (like validation, through _generation_settings) hands both temperatures
+    to generate: a greedy pointer under a warm diffusion noise gives the network's own
+    generate at those settings, not the one where the pointer follows `temperature`."""
+    network = replace(PRESETS["tiny"], joint_pointer=True)
+    module = RigLightningModule(network, temperature=1.0, pointer_temperature=0.0).eval()
+    batch = random_batch(network.num_points, network.max_joints, [3, 5])
+    batch["__key__"] = ["a", "b"]
+
+    def generated(pointer_temperature):
+        torch.manual_seed(0)  # predict draws from the global generator
+        skeletons = module.network.generate(batch["points"], batch["normals"], max_joints=network.max_joints,
+                                            temperature=1.0, pointer_temperature=pointer_temperature)
+        return [s.joints for s in skeletons]
+
+    torch.manual_seed(0)
+    with torch.no_grad():
+        predicted = [p["joints"] for p in module.predict_step(batch, 0)]
+    for mine, theirs in zip(predicted, generated(0.0)):
+        torch.testing.assert_close(mine, theirs)
+    warm_pointer = generated(None)
+    assert any(a.shape != b.shape or not torch.allclose(a, b) for a, b in zip(predicted, warm_pointer))
