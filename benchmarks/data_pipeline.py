@@ -23,7 +23,7 @@ from webdataset.tariterators import tarfile_samples
 from rig_lightning.data import ExampleConfig, TrainStream, collate, make_example, resolve_urls
 from rig_lightning.io.shards import decode_sample
 from rig_lightning.model import RigAnything
-from rig_lightning.training import NETWORK_INPUTS
+from rig_lightning.training import NETWORK_INPUTS, adamw
 
 
 def dataset_dir(args, scratch: Path) -> Path:
@@ -77,7 +77,7 @@ def training_rates(batch: dict, steps: int):
     of the generator it returns (after one untimed warm-up step)."""
     torch.manual_seed(0)
     model = RigAnything.from_preset("small")
-    optimizer = torch.optim.AdamW(model.parameters(), lr=1e-4)
+    optimizer = adamw(model, lr=1e-4, weight_decay=0.05, betas=(0.9, 0.95))  # training's optimizer
     inputs = [batch[key] for key in NETWORK_INPUTS]
 
     def step():

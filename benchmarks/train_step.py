@@ -2,6 +2,7 @@
 
     python benchmarks/train_step.py [--presets small paper] [--batch 16 2] [--rounds 2]
                                     [--profile paper] [--metric-shapes 32] [--threads N]
+                                    [--adamw-loop]
 
 A preset may carry replaced fields (`small:width=256,num_points=256`, harness.network_config), so
 that a variant and the preset are timed in the same rounds.
@@ -14,7 +15,9 @@ samples/s; the FLOPs of one step as `torch.utils.flop_counter.FlopCounterMode` c
 share of attention in them; the achieved FLOP/s; and that as a fraction of the FLOP/s of a
 2048 x 2048 fp32 matmul measured in the same rounds. Target for `paper`: >= 40%.
 `--profile PRESET ...` adds a torch.profiler table of one step of each (self CPU time by op, and
-its share in matmuls, attention and the rest).
+its share in matmuls, attention and the rest). `--adamw-loop` adds a row per preset with torch's
+per-parameter AdamW loop in place of training's fused AdamW (rig_lightning.training.adamw), on
+the same batch and in the same rounds.
 
 Then the skeleton metrics against generation (issue 5): the `small` preset generates 32
 skeletons of exactly 64 joints in one batch; `SkeletonMetrics.update + compute` scores them
@@ -34,8 +37,8 @@ from torch.profiler import ProfilerActivity, profile
 from torch.utils import flop_counter
 
 from rig_lightning.metrics import SkeletonMetrics
+from rig_lightning.training import NETWORK_INPUTS, adamw
 
-NETWORK_INPUTS = ("points", "normals", "joints", "parents", "num_joints", "skin")
 MATMUL_SIZE = 2048
 
 
@@ -68,16 +71,19 @@ def random_batch(batch: int, num_points: int, max_joints: int, joint_range: tupl
     }
 
 
-def training_step(preset: str, batch_size: int, generator: torch.Generator):
+def training_step(preset: str, batch_size: int, generator: torch.Generator, adamw_loop: bool = False):
     """(step function, batch, parameter count) for the preset: one call of the function is one
-    full optimizer step."""
+    full optimizer step. `adamw_loop`: torch's per-parameter AdamW loop instead of training's
+    fused one (the same parameter groups)."""
     model = working_model(preset).train()
     c = model.config
     batch = random_batch(batch_size, c.num_points, c.max_joints, (7, min(63, c.max_joints)),
                          generator)
     inputs = [batch[key] for key in NETWORK_INPUTS]
-    optimizer = torch.optim.AdamW(model.parameters(), lr=3e-4, betas=(0.9, 0.95),
-                                  weight_decay=0.05)
+    optimizer = adamw(model, lr=3e-4, weight_decay=0.05, betas=(0.9, 0.95))  # training's optimizer
+    if adamw_loop:
+        groups = [{"params": g["params"], "weight_decay": g["weight_decay"]} for g in optimizer.param_groups]
+        optimizer = torch.optim.AdamW(groups, lr=3e-4, betas=(0.9, 0.95), foreach=False)
 
     def step() -> None:
         optimizer.zero_grad(set_to_none=True)
@@ -172,6 +178,8 @@ def main() -> None:
     parser.add_argument("--metric-shapes", type=int, default=32)
     parser.add_argument("--metric-joints", type=int, default=64)
     parser.add_argument("--threads", type=int, default=torch.get_num_threads())
+    parser.add_argument("--adamw-loop", action="store_true",
+                        help="also time every preset with torch's per-parameter AdamW loop")
     args = parser.parse_args()
     if len(args.batch) != len(args.presets):
         parser.error("give one --batch per preset")
@@ -182,20 +190,26 @@ def main() -> None:
 
     print(f"machine: {machine()}")
     steps, flops, attention, tokens, params = {}, {}, {}, {}, {}
+    rows = []  # (row name, batch size)
     for preset, batch_size in zip(args.presets, args.batch):
-        steps[preset], batch, params[preset] = training_step(preset, batch_size, generator)
-        flops[preset], attention[preset] = counted_flops(steps[preset])  # also the warm-up
-        tokens[preset] = batch["points"].shape[1] + 1 + int(batch["num_joints"].max())
+        variants = [(preset, False)] + ([(f"{preset} [AdamW loop]", True)] if args.adamw_loop else [])
+        state = generator.get_state()
+        for name, adamw_loop in variants:
+            generator.set_state(state)  # both optimizers of a preset step on the same batch
+            steps[name], batch, params[name] = training_step(preset, batch_size, generator, adamw_loop)
+            flops[name], attention[name] = counted_flops(steps[name])  # also the warm-up
+            tokens[name] = batch["points"].shape[1] + 1 + int(batch["num_joints"].max())
+            rows.append((name, batch_size))
     best = round_robin_best({"matmul": square_matmul(), **steps}, args.rounds)
     peak = 2 * MATMUL_SIZE**3 / best["matmul"]
 
     print(f"fp32 matmul {MATMUL_SIZE}^2: {peak / 1e9:.1f} GFLOP/s")
-    name_width = max(6, *map(len, args.presets))
+    name_width = max(6, *(len(name) for name, _ in rows))
     print(f"| {'preset':<{name_width}} | {'params':>7} | {'batch':>5} | {'tokens':>6} | {'s / step':>8} | "
           f"{'samples/s':>9} | {'GFLOP / step':>12} | {'attention':>9} | {'GFLOP/s':>7} | "
           f"{'of matmul':>9} |")
     print("|" + "|".join("-" * (w + 2) for w in (name_width, 7, 5, 6, 8, 9, 12, 9, 7, 9)) + "|")
-    for preset, batch_size in zip(args.presets, args.batch):
+    for preset, batch_size in rows:
         seconds = best[preset]
         achieved = flops[preset] / seconds
         print(f"| {preset:<{name_width}} | {params[preset] / 1e6:6.1f}M | {batch_size:>5} | "

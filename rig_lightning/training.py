@@ -44,6 +44,19 @@ def warmup_cosine(step: int, warmup_steps: int, total_steps: float, min_lr_ratio
     return min_lr_ratio + (1 - min_lr_ratio) * 0.5 * (1 + math.cos(math.pi * progress))
 
 
+def adamw(network: nn.Module, lr: float, weight_decay: float, betas: tuple[float, float]) -> torch.optim.AdamW:
+    """AdamW with weight decay on the matrices only. Fused where torch has the kernel (CPU,
+    CUDA): one pass over all tensors instead of a loop per parameter; 0.41 s instead of 0.44 s
+    per `small` training step on 2 CPU cores (results/train_step_adamw_xeon.txt)."""
+    params = [p for p in network.parameters() if p.requires_grad]
+    fused = all(p.device.type in ("cpu", "cuda") for p in params)
+    return torch.optim.AdamW(
+        [{"params": [p for p in params if p.ndim >= 2], "weight_decay": weight_decay},
+         {"params": [p for p in params if p.ndim < 2], "weight_decay": 0.0}],
+        lr=lr, betas=betas, fused=fused or None,
+    )
+
+
 def check_loss_weights(weights: dict[str, float]) -> None:
     """Raise ValueError when `weights` names a term the network does not return."""
     unknown = sorted(set(weights) - set(LOSS_TERMS))
@@ -116,14 +129,7 @@ class RigLightningModule(L.LightningModule):
         return losses["loss"]
 
     def configure_optimizers(self):
-        matrices = [p for p in self.network.parameters() if p.requires_grad and p.ndim >= 2]
-        others = [p for p in self.network.parameters() if p.requires_grad and p.ndim < 2]
-        optimizer = torch.optim.AdamW(
-            [{"params": matrices, "weight_decay": self.hparams.weight_decay},
-             {"params": others, "weight_decay": 0.0}],
-            lr=self.hparams.lr,
-            betas=self.hparams.betas,
-        )
+        optimizer = adamw(self.network, self.hparams.lr, self.hparams.weight_decay, self.hparams.betas)
         total = self.trainer.estimated_stepping_batches
         schedule = torch.optim.lr_scheduler.LambdaLR(
             optimizer,

@@ -11,7 +11,7 @@ import torch
 
 from rig_lightning.cli import cli_main
 from rig_lightning.model import PRESETS
-from rig_lightning.training import NETWORK_INPUTS, RigLightningModule, warmup_cosine
+from rig_lightning.training import NETWORK_INPUTS, RigLightningModule, adamw, warmup_cosine
 from tests.model.model_helpers import random_batch
 
 
@@ -43,6 +43,30 @@ def test_weight_decay_applies_to_matrices_only(fitted):
     assert decayed["weight_decay"] == cli.model.hparams.weight_decay > 0 and plain["weight_decay"] == 0
     assert all(p.ndim >= 2 for p in decayed["params"]) and all(p.ndim < 2 for p in plain["params"])
     assert len(decayed["params"]) + len(plain["params"]) == len(list(cli.model.network.parameters()))
+
+
+def test_fused_adamw_takes_the_steps_of_the_per_parameter_loop():
+    """The same gradients (random, so no backward's rounding comes between them) move the
+    weights of the fused optimizer as torch's per-parameter AdamW moves a copy."""
+    torch.manual_seed(0)
+    fused_net = RigLightningModule(PRESETS["tiny"]).network
+    loop_net = RigLightningModule(PRESETS["tiny"]).network
+    loop_net.load_state_dict(fused_net.state_dict())
+    fused = adamw(fused_net, 1e-2, 0.05, (0.9, 0.95))
+    assert fused.defaults["fused"]
+    loop = torch.optim.AdamW([{"params": [p for p in loop_net.parameters() if p.ndim >= 2], "weight_decay": 0.05},
+                              {"params": [p for p in loop_net.parameters() if p.ndim < 2], "weight_decay": 0.0}],
+                             lr=1e-2, betas=(0.9, 0.95), foreach=False)
+    initial = [p.detach().clone() for p in fused_net.parameters()]
+    for _ in range(3):
+        for a, b in zip(fused_net.parameters(), loop_net.parameters()):
+            a.grad = torch.randn_like(a)
+            b.grad = a.grad.clone()
+        fused.step()
+        loop.step()
+    for a, b, before in zip(fused_net.parameters(), loop_net.parameters(), initial):
+        assert (a - before).abs().max() > 1e-3  # every tensor moved (three steps of lr 1e-2)
+        torch.testing.assert_close(a, b)
 
 
 def test_learning_rate_follows_warmup_then_cosine(fitted):
