@@ -48,10 +48,11 @@ def joint_errors(model, batches: list[dict]) -> dict[str, float]:
         kmax = int(batch["num_joints"].max())
         shape, out = model.encode(points, normals, batch["joints"][:, :kmax], batch["parents"][:, :kmax])
         steps = kmax + 1
-        drawn = model.sample_joint(
+        drawn, _ = model.sample_joint(
             out.flatten(0, 1), shape.repeat_interleave(steps, 0), points.repeat_interleave(steps, 0),
             1.0, torch.Generator().manual_seed(index),
-        ).view(len(points), steps, 3).numpy()  # (B, kmax + 1, 3): a draw from every Z_k
+        )
+        drawn = drawn.view(len(points), steps, 3).numpy()  # (B, kmax + 1, 3): a draw from every Z_k
         for i, skeleton in enumerate(predicted):
             gt = unpad(batch, i)[0].numpy()
             k = len(gt)

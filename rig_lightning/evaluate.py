@@ -5,7 +5,7 @@ BFS order of validation, drawn from a generator seeded by (seed, asset key)), an
 ways, as RigNet does:
 
 - skeleton metrics (`SkeletonMetrics`) on the skeleton generated from the points (best of
-  `samples` by the model's connectivity log-probability; the batch's generator is seeded by
+  `samples` by the model's log-probability of its choices; the batch's generator is seeded by
   `seed + batch index`);
 - connectivity metrics (`ConnectivityMetrics`) on the parents predicted for the GT joints;
 - skinning metrics (`SkinningMetrics`) on the asset's own mesh vertices, with weights predicted
@@ -169,7 +169,8 @@ def evaluate(data: str, out: Path, model: str | None = None, samples: int = 1, s
         data: shards: a dataset folder (its SPLIT shards are read), a WebDataset URL or a glob.
         out: the output folder (created if needed).
         model: an exported model folder or a .ckpt; default: the model shipped in the package.
-        samples: candidate skeletons per shape; the highest mean connectivity log-probability wins.
+        samples: candidate skeletons per shape; the highest `score` (mean log-probability of the
+            model's choices: pointer points, parents, stop) wins.
         seed: seeds the point sampling (with each asset's key) and generation (with the batch index).
         temperature: noise scale of the joint diffusion sampler (and divisor of the joint
             pointer's logits).

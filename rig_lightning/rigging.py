@@ -6,8 +6,9 @@ For each input mesh:
    move it to the model input frame (`rig.Frame`: bounding box centred, longest side 1);
 2. sample `points` surface points with face normals (area-weighted, `data.sample_surface`) and
    generate `samples` candidate skeletons; keep the one with the highest score, the mean
-   log-probability the model gives its connectivity choices (each joint's parent and the stop),
-   so the most self-consistent tree wins, whatever its joint count;
+   log-probability the model gives its choices (each joint's parent and the stop, and with a
+   joint pointer the point each joint comes from), so the most self-consistent skeleton wins,
+   whatever its joint count;
 3. predict skin weights for every mesh vertex: a mesh of at most `skin_points` (2048) vertices
    has each vertex as a query of the network (with its vertex normal); a larger one is queried
    at `skin_points` surface samples and every vertex blends its nearest samples, so the time no
@@ -261,7 +262,7 @@ def rig(inputs: list[str], out: Path, model: str | None = None, samples: int = 4
         out: the output folder (created if needed).
         model: an exported model folder or a .ckpt; default: the model shipped in the package.
         samples: candidate skeletons per mesh; the one with the highest mean log-probability of
-            its connectivity choices is kept.
+            its choices (`Skeleton.score`) is kept.
         seed: seeds the surface sampling and the generation of every mesh alike.
         temperature: noise scale of the joint diffusion sampler (and divisor of the joint
             pointer's logits).

@@ -26,3 +26,6 @@ lr: 1.0e-3  # the small network trains faster at 1e-3 than at 3e-4 (docs/learnin
 # (docs/learning_speed.md, sections 7, 12 and 13)
 temperature: 0.2
 pointer_temperature: 0.6
+# the best of 4 skeletons by their score (the pointer's and the parents' log-probabilities), as
+# `rig` keeps by default (docs/learning_speed.md, section 14)
+num_samples: 4

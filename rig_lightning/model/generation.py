@@ -9,9 +9,10 @@ Each step k, for every sequence of the batch at once:
 3. the new joint is tokenized (root: with itself as parent) and run through the transformer,
    which gives its key and the next context Z_{k+1}.
 
-Parents and the stop are chosen greedily; all randomness comes from the joint diffusion, whose
-draws have the same shapes and order with and without the KV cache, so both paths give the same
-skeletons for the same generator. Sequences that stop keep being computed (in lockstep, with
+Parents and the stop are chosen greedily; all randomness comes from the joint's draws (the
+pointer's choice of point, when there is one, and the diffusion), which have the same shapes
+and order with and without the KV cache, so both paths give the same skeletons for the same
+generator. Sequences that stop keep being computed (in lockstep, with
 their results ignored) until all have stopped or `max_joints` is reached.
 
 `predict_parents` runs the same loop with the joints given (connectivity with GT joints): step 1
@@ -34,7 +35,8 @@ class Skeleton:
     """A generated skeleton in the model input frame.
 
     joints: (K, 3) float; parents: (K,) long, -1 for the root, parents[k] < k otherwise;
-    score: mean log-probability of the connectivity choices made (parents and the stop).
+    score: mean log-probability of the choices made: the joint pointer's points (with a
+        pointer), the parents and the stop.
     """
 
     joints: Tensor
@@ -102,8 +104,8 @@ def generate(model, points: Tensor, normals: Tensor | None, *, max_joints: int =
     Returns B skeletons; each has between max(min_joints, 1) and max_joints joints, root first,
     parent index < child index. max_joints is capped at the model's `config.max_joints`. With
     num_samples > 1, each shape gets num_samples candidates and the one with the highest `score`
-    (mean log-probability of its connectivity choices) is returned; `return_all=True` returns
-    all candidates instead, as B lists of num_samples. `temperature` scales the noise of the
+    (mean log-probability of its pointer and connectivity choices) is returned; `return_all=True`
+    returns all candidates instead, as B lists of num_samples. `temperature` scales the noise of the
     diffusion steps (MAR's temperature); `pointer_temperature` divides the joint pointer's
     logits (None: `temperature`).
     """
@@ -171,8 +173,11 @@ def _autoregress(model, ctx, points: Tensor, max_joints: int, min_count: Tensor,
     z = ctx.start()  # (n, d) = Z_0
     for k in range(max_joints):
         if given is None:
-            j = model.sample_joint(z, ctx.shape, points, temperature, generator,
-                                   pointer_temperature)  # (n, 3)
+            j, pointer_log_prob = model.sample_joint(z, ctx.shape, points, temperature, generator,
+                                                     pointer_temperature)  # (n, 3), (n,)
+            if model.pointer is not None:
+                log_prob += torch.where(alive, pointer_log_prob, 0.0)
+                choices += alive.float()
         else:
             j = given[:, k]
             alive &= k < min_count  # a given skeleton ends after its own joints

@@ -118,16 +118,19 @@ class RigAnything(nn.Module):
 
     def sample_joint(self, context: Tensor, shape: Tensor | None, points: Tensor,
                      temperature: float, generator: torch.Generator | None,
-                     pointer_temperature: float | None = None) -> Tensor:
+                     pointer_temperature: float | None = None) -> tuple[Tensor, Tensor]:
         """One joint (n, 3) per (n, d) context, given the (n, L, d) shape features and (n, L, 3)
-        points of its sequence (the features may be None without a joint pointer).
+        points of its sequence (the features may be None without a joint pointer), and the (n,)
+        log-probability of the pointer's choice under the model (its logits at temperature 1;
+        zeros without a pointer), for the skeleton's score.
 
         With a pointer, random numbers in order: the choice of point (n draws), then the joint
         head's. `temperature` scales the diffusion noise; `pointer_temperature` (None: the same)
         divides the pointer's logits (0: the most likely candidate).
         """
         if self.pointer is None:  # the head's sample is the joint itself
-            return self.joint_head.sample(context, temperature, generator)
+            joint = self.joint_head.sample(context, temperature, generator)
+            return joint, joint.new_zeros(len(joint))
         rows = torch.arange(len(context), device=context.device)
         logits = self.pointer.logits(context[:, None], shape)[:, 0]  # (n, L + 1)
         pointer_temperature = temperature if pointer_temperature is None else pointer_temperature
@@ -140,7 +143,8 @@ class RigAnything(nn.Module):
         context = self.pointer.conditioned(context, shape[rows, point])
         joint = points[rows, point] + self.joint_head.sample(context, temperature, generator)
         end = joint.new_tensor(END_JOINT).expand_as(joint)
-        return torch.where((choice == points.shape[1])[:, None], end, joint)
+        log_prob = logits.float().log_softmax(-1)[rows, choice]
+        return torch.where((choice == points.shape[1])[:, None], end, joint), log_prob
 
     def connect_logits(self, fused: Tensor, keys: Tensor) -> Tensor:
         """(B, N, d) fused contexts, (B, M, d) joint keys -> (B, N, M + 1) logits; the last
