@@ -44,12 +44,13 @@ def warmup_cosine(step: int, warmup_steps: int, total_steps: float, min_lr_ratio
     return min_lr_ratio + (1 - min_lr_ratio) * 0.5 * (1 + math.cos(math.pi * progress))
 
 
-def adamw(network: nn.Module, lr: float, weight_decay: float, betas: tuple[float, float]) -> torch.optim.AdamW:
-    """AdamW with weight decay on the matrices only. Fused where torch has the kernel (CPU,
-    CUDA): one pass over all tensors instead of a loop per parameter; 0.41 s instead of 0.44 s
-    per `small` training step on 2 CPU cores (results/train_step_adamw_xeon.txt)."""
+def adamw(network: nn.Module, lr: float, weight_decay: float, betas: tuple[float, float],
+          fused: bool = True) -> torch.optim.AdamW:
+    """AdamW with weight decay on the matrices only. `fused`: torch's one-pass kernel where it
+    has one (CPU, CUDA) instead of a loop per parameter; 0.41 s instead of 0.44 s per `small`
+    training step on 2 CPU cores (results/train_step_adamw_xeon.txt)."""
     params = [p for p in network.parameters() if p.requires_grad]
-    fused = all(p.device.type in ("cpu", "cuda") for p in params)
+    fused = fused and all(p.device.type in ("cpu", "cuda") for p in params)
     return torch.optim.AdamW(
         [{"params": [p for p in params if p.ndim >= 2], "weight_decay": weight_decay},
          {"params": [p for p in params if p.ndim < 2], "weight_decay": 0.0}],
@@ -129,7 +130,11 @@ class RigLightningModule(L.LightningModule):
         return losses["loss"]
 
     def configure_optimizers(self):
-        optimizer = adamw(self.network, self.hparams.lr, self.hparams.weight_decay, self.hparams.betas)
+        # Lightning refuses to clip the gradients of a fused optimizer under mixed precision (it
+        # takes such an optimizer to unscale them itself), so mixed precision keeps the loop
+        mixed = str(self.trainer.precision).endswith("-mixed")
+        optimizer = adamw(self.network, self.hparams.lr, self.hparams.weight_decay, self.hparams.betas,
+                          fused=not mixed)
         total = self.trainer.estimated_stepping_batches
         schedule = torch.optim.lr_scheduler.LambdaLR(
             optimizer,
