@@ -12,8 +12,8 @@ Each step k, for every sequence of the batch at once:
 Parents and the stop are chosen greedily; all randomness comes from the joint's draws (the
 pointer's choice of point, when there is one, and the diffusion), which have the same shapes
 and order with and without the KV cache, so both paths give the same skeletons for the same
-generator. Sequences that stop keep being computed (in lockstep, with
-their results ignored) until all have stopped or `max_joints` is reached.
+generator. Sequences that stop keep being computed (in lockstep, with their results ignored)
+until all have stopped or `max_joints` is reached.
 
 `predict_parents` runs the same loop with the joints given (connectivity with GT joints): step 1
 takes j_k from the given skeleton, and the stop is forbidden before its last joint and forced

@@ -128,3 +128,22 @@ def test_parents_for_given_joints_form_a_tree_of_exactly_those_joints(tiny):
         assert_valid(Skeleton(joints, parents), len(joints), len(joints))
     with pytest.raises(ValueError, match="limit"):
         model.predict_parents(batch["points"][:1], batch["normals"][:1], [torch.zeros(tiny.config.max_joints + 1, 3)])
+
+
+def test_score_is_the_mean_of_the_pointer_and_connectivity_log_probabilities():
+    """With every logit zero, each choice has a known probability: the pointer's 1 / (L + 1)
+    at each of the M steps, the parent's 1 / (k + 1) among k joints and "self" at step k. Ties
+    go to joint 0, so no sequence stops before max_joints."""
+    model = RigAnything.from_preset("tiny", joint_pointer=True).eval()
+    with torch.no_grad():
+        for layer in (model.pointer.query, model.connect.out):
+            layer.weight.zero_()
+            layer.bias.zero_()
+    num_points, max_joints = 32, 5
+    batch = random_batch(num_points, 4, [1] * 2, seed=6)
+    for skeleton in generate(model, batch, max_joints=max_joints):
+        assert len(skeleton.joints) == max_joints
+        pointer = max_joints * -torch.log(torch.tensor(num_points + 1.0))
+        parents = sum(-torch.log(torch.tensor(k + 1.0)) for k in range(1, max_joints))
+        expected = (pointer + parents) / (max_joints + max_joints - 1)
+        assert skeleton.score == pytest.approx(float(expected), abs=1e-5)
