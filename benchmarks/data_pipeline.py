@@ -1,11 +1,13 @@
 """Does one DataLoader worker keep up with training? Samples/s of the training stream in one
-process (= one worker) against samples/s that a training step of the `small` model consumes.
+process (= one worker), without and with its asset cache, against samples/s that a training
+step of the `small` model consumes.
 
     python benchmarks/data_pipeline.py [--data DIR] [--assets 48] [--batches 8] [--steps 3] [--rounds 3]
 
 Without --data it synthesises a small dataset with `data_tools.synth.run_synth` into a temporary
-folder. Prints per-stage costs, both rates and their ratio (target: >= 10); the figures for
-this machine are in docs/data_pipeline.md.
+folder. Prints per-stage costs (what the cache saves: decode and surface), the rates and the
+ratio of the uncached stream to training (target: >= 10); the figures for this machine are in
+docs/data_pipeline.md.
 """
 from __future__ import annotations
 
@@ -21,6 +23,8 @@ import torch
 from webdataset.tariterators import tarfile_samples
 
 from rig_lightning.data import ExampleConfig, TrainStream, collate, make_example, resolve_urls
+from rig_lightning.data.cache import asset_bytes
+from rig_lightning.data.sampling import Surface
 from rig_lightning.io.shards import decode_sample
 from rig_lightning.model import RigAnything
 from rig_lightning.training import NETWORK_INPUTS, adamw
@@ -38,17 +42,20 @@ def dataset_dir(args, scratch: Path) -> Path:
 
 
 def stage_costs(urls: list[str], config: ExampleConfig, repeats: int = 3) -> None:
-    """Milliseconds per sample of decode, example making (with and without posing), collation."""
+    """Milliseconds per sample of decode, surface tables, example making from a kept surface
+    (with and without posing), collation; and the memory a cache of these assets takes."""
     raw = list(tarfile_samples({"url": url} for url in urls))
     rng = np.random.default_rng(0)
     start = time.perf_counter()
     assets = [decode_sample(sample) for sample in raw for _ in range(repeats)]
-    decode_ms = (time.perf_counter() - start) / len(assets) * 1e3
-    costs = {"decode": decode_ms}
+    costs = {"decode": (time.perf_counter() - start) / len(assets) * 1e3}
+    start = time.perf_counter()
+    surfaces = [Surface.of(asset.vertices, asset.faces) for asset in assets]
+    costs["surface"] = (time.perf_counter() - start) / len(assets) * 1e3
     for name, probability in (("example, rest pose", 0.0), ("example, posed", 1.0)):
         posed = ExampleConfig(config.num_points, config.max_joints, "random", probability, config.max_angle)
         start = time.perf_counter()
-        examples = [make_example(asset, posed, rng) for asset in assets]
+        examples = [make_example(asset, posed, rng, surface) for asset, surface in zip(assets, surfaces)]
         costs[name] = (time.perf_counter() - start) / len(assets) * 1e3
     start = time.perf_counter()
     collate(examples, config.max_joints)
@@ -57,15 +64,23 @@ def stage_costs(urls: list[str], config: ExampleConfig, repeats: int = 3) -> Non
     print(f"{len(raw)} assets, vertices {min(s[0] for s in sizes)}-{max(s[0] for s in sizes)}, "
           f"joints {min(s[1] for s in sizes)}-{max(s[1] for s in sizes)}")
     print("per sample: " + ", ".join(f"{name} {ms:.2f} ms" for name, ms in costs.items()))
+    kept = np.mean([asset_bytes(asset, surface) for asset, surface in zip(assets, surfaces)])
+    print(f"a cached asset: {kept / 2**20:.2f} MB on average, {kept * len(raw) / 2**20:.0f} MB for all {len(raw)} "
+          f"(decode + surface saved per hit: {costs['decode'] + costs['surface']:.2f} ms)")
 
 
-def stream_rates(urls: list[str], config: ExampleConfig, batch_size: int, batches: int):
+def stream_rates(urls: list[str], config: ExampleConfig, batch_size: int, batches: int, cached: bool = False):
     """Samples/s of the full training stream (shards, shuffle, decode, sample, pose, collate) in
     this process, i.e. what one DataLoader worker delivers; one value per call of the generator
-    it returns. The first batch (filling the shuffle buffer) is not timed."""
-    stream = TrainStream([urls], config, batch_size, seed=0, batches_per_epoch=10**9, shuffle_buffer=64)
+    it returns. The first batch (filling the shuffle buffer) is not timed; with `cached`, the
+    stream first reads until its cache holds every asset (the state of a long run)."""
+    stream = TrainStream([urls], config, batch_size, seed=0, batches_per_epoch=10**9, shuffle_buffer=64,
+                         cache_bytes=2**40 if cached else 0)
     iterator = iter(stream)
     next(iterator)
+    assets = sum(1 for url in urls for _ in tarfile_samples([{"url": url}])) if cached else 0
+    while len(stream.cache.entries) < assets:
+        next(iterator)
     while True:
         start = time.perf_counter()
         count = sum(len(next(iterator)["__key__"]) for _ in range(batches))
@@ -113,6 +128,7 @@ def main() -> None:
         batch = next(iter(TrainStream([urls], augmented, args.batch_size, seed=1, batches_per_epoch=1)))
         meters = {
             "posed": stream_rates(urls, augmented, args.batch_size, args.batches),
+            "posed, cached": stream_rates(urls, augmented, args.batch_size, args.batches, cached=True),
             "rest": stream_rates(urls, rest, args.batch_size, args.batches),
             "train": training_rates(batch, args.steps),
         }
@@ -121,9 +137,11 @@ def main() -> None:
         for _ in range(args.rounds):
             for name, meter in meters.items():
                 rates[name].append(next(meter))
-    posed, rest_rate, consumed = (float(np.median(rates[name])) for name in ("posed", "rest", "train"))
+    posed, cached, rest_rate, consumed = (float(np.median(rates[name]))
+                                          for name in ("posed", "posed, cached", "rest", "train"))
     print(f"pipeline, one worker, L={preset.num_points}, J={preset.max_joints}: {posed:.0f} samples/s with "
-          f"pose augmentation on every sample ({rest_rate:.0f} samples/s without)")
+          f"pose augmentation on every sample ({rest_rate:.0f} samples/s without); with every asset "
+          f"in its cache {cached:.0f} samples/s ({cached / posed:.1f}x)")
     print(f"training step of the small model, batch {args.batch_size}: {consumed:.1f} samples/s")
     print(f"ratio (one worker / training): {posed / consumed:.1f}x (target >= 10x)")
 

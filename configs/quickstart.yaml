@@ -8,6 +8,7 @@ data:
   test: data/quickstart
   batch_size: 16
   num_workers: 1
+  cache_mb: 3072  # decoded assets each worker keeps (the 545 training assets of data/quickstart take about 0.6 GB)
   batches_per_epoch: 250
   pose_probability: 0.5
   max_angle: 45.0

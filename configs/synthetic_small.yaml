@@ -15,6 +15,7 @@ data:
   test: data/synthetic
   batch_size: 16
   num_workers: 1
+  cache_mb: 3072  # decoded assets each worker keeps (the 1,796 training assets of data/synthetic take about 2 GB)
   batches_per_epoch: 250  # one validation (and checkpoint) every 250 steps
   pose_probability: 0.5
   max_angle: 45.0

@@ -38,11 +38,12 @@ class EpochLoader(DataLoader):
     """A DataLoader over a `TrainStream` that tells the stream its epoch before each pass.
 
     The epoch comes from `epoch_fn` (the trainer's current epoch) or, without one, from the
-    number of passes so far. Workers are started afresh each pass (`persistent_workers` stays
-    False), so every worker sees the new epoch and seeds its stream from it.
+    number of passes so far. Workers persist from pass to pass (with their asset caches); the
+    stream's epoch is shared with them, so each pass's streams are seeded from the new one.
     """
 
     def __init__(self, dataset: TrainStream, epoch_fn: Callable[[], int | None] | None = None, **kwargs):
+        kwargs.setdefault("persistent_workers", kwargs.get("num_workers", 0) > 0)
         super().__init__(dataset, batch_size=None, **kwargs)
         self.epoch_fn = epoch_fn
         self.passes = 0
@@ -82,6 +83,9 @@ class RigDataModule(L.LightningDataModule):
         resampled: draw training shards with replacement on every rank (True), or give every
             rank and worker a disjoint share of the shards (False; needs >= ranks x workers
             shards per dataset to keep all workers busy).
+        cache_mb: memory each training worker (or the process, without workers) may fill with
+            decoded assets, so each is decoded once per run (`data.cache`); 0: decode every
+            sample each time it is read.
     """
 
     def __init__(
@@ -101,10 +105,11 @@ class RigDataModule(L.LightningDataModule):
         sibling_order: SiblingOrder = "random",
         seed: int = 0,
         resampled: bool = True,
+        cache_mb: int = 0,
     ):
         super().__init__()
-        if batch_size < 1 or batches_per_epoch < 1 or num_workers < 0:
-            raise ValueError("batch_size and batches_per_epoch must be >= 1 and num_workers >= 0")
+        if batch_size < 1 or batches_per_epoch < 1 or num_workers < 0 or cache_mb < 0:
+            raise ValueError("batch_size and batches_per_epoch must be >= 1, num_workers and cache_mb >= 0")
         self.save_hyperparameters()
         self.specs = {"train": train, "val": val, "test": test}
         self.train_weights = train_weights
@@ -120,6 +125,7 @@ class RigDataModule(L.LightningDataModule):
         self.shuffle_buffer = shuffle_buffer
         self.seed = seed
         self.resampled = resampled
+        self.cache_mb = cache_mb
         self.datasets: dict[str, list[list[str]]] = {}  # split -> shard URLs per dataset
         self.skipped: Counter = Counter()  # "{split}/{reason}" -> count, whole run
         self._unreported: Counter = Counter()
@@ -193,6 +199,7 @@ class RigDataModule(L.LightningDataModule):
             weights=self.train_weights,
             resampled=self.resampled,
             shuffle_buffer=self.shuffle_buffer,
+            cache_bytes=self.cache_mb * 2**20,
         )
         return EpochLoader(stream, epoch_fn=self._current_epoch, **self._loader_kwargs())
 

@@ -23,7 +23,7 @@ from typing import Literal, get_args
 import numpy as np
 import torch
 
-from rig_lightning.data.sampling import sample_surface
+from rig_lightning.data.sampling import Surface
 from rig_lightning.io.shards import Asset
 from rig_lightning.rig import Frame, bfs_order, pose_augment, reindex_parents
 
@@ -86,8 +86,11 @@ def key_generator(seed: int, key: str) -> np.random.Generator:
     return np.random.default_rng([seed, digest])
 
 
-def make_example(asset: Asset, config: ExampleConfig, rng: np.random.Generator) -> Example:
-    """The example of one decoded asset; raises TooManyJoints or RigError/ValueError."""
+def make_example(asset: Asset, config: ExampleConfig, rng: np.random.Generator,
+                 surface: Surface | None = None) -> Example:
+    """The example of one decoded asset; raises TooManyJoints or RigError/ValueError. `surface`
+    is the asset's mesh ready for sampling (`Surface.of(asset.vertices, asset.faces)`, made here
+    when not given: a cache hands in the one it keeps)."""
     rig = asset.rig
     if rig.num_joints > config.max_joints:
         raise TooManyJoints(f"{rig.num_joints} joints, more than max_joints={config.max_joints}")
@@ -98,7 +101,9 @@ def make_example(asset: Asset, config: ExampleConfig, rng: np.random.Generator) 
         feature_size = np.full(rig.num_joints, np.nan, np.float32)
     else:
         feature_size = np.asarray(asset.feature_size, np.float32)[order]
-    points, normals, skin = sample_surface(asset.vertices, asset.faces, rig.weights, config.num_points, rng)
+    if surface is None:
+        surface = Surface.of(asset.vertices, asset.faces)
+    points, normals, skin = surface.sample(rig.weights, config.num_points, rng)
     joints, scale = rig.joints, 1.0
     if config.pose_probability > 0 and rng.random() < config.pose_probability:
         points, normals, joints = pose_augment(points, normals, rig, skin, rng, config.max_angle)

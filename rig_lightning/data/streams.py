@@ -15,6 +15,7 @@ since its previous batch in `batch["__skipped__"]` (keys `"{split}/{reason}"`), 
 from __future__ import annotations
 
 import logging
+import multiprocessing
 import random
 from collections import Counter
 from collections.abc import Iterator
@@ -24,8 +25,8 @@ import webdataset as wds
 from torch.utils.data import IterableDataset
 from webdataset.tariterators import tarfile_samples
 
+from rig_lightning.data.cache import AssetCache
 from rig_lightning.data.examples import Example, ExampleConfig, TooManyJoints, collate, key_generator, make_example
-from rig_lightning.io.shards import decode_sample
 
 log = logging.getLogger(__name__)
 
@@ -82,9 +83,11 @@ class SkipLog:
 
 
 class _Stream(IterableDataset):
-    """What both streams share: shard URLs, example making, batching and skip counting."""
+    """What both streams share: shard URLs, example making, batching and skip counting. Decoded
+    assets are kept in each worker's `AssetCache` up to `cache_bytes` (0: decoded every time)."""
 
-    def __init__(self, split: str, datasets: list[list[str]], config: ExampleConfig, batch_size: int, seed: int):
+    def __init__(self, split: str, datasets: list[list[str]], config: ExampleConfig, batch_size: int, seed: int,
+                 cache_bytes: int = 0):
         super().__init__()
         self.split = split
         self.datasets = datasets
@@ -92,13 +95,14 @@ class _Stream(IterableDataset):
         self.batch_size = batch_size
         self.seed = seed
         self.skips = SkipLog(split)
+        self.cache = AssetCache(split, cache_bytes)
 
     def _examples(self, samples: Iterator[dict], rng_of) -> Iterator[Example]:
         """Decode and convert raw samples, skipping (and counting) the broken ones."""
         for sample in samples:
             try:
-                asset = decode_sample(sample)
-                example = make_example(asset, self.config, rng_of(asset.key))
+                asset, surface = self.cache.get(sample)
+                example = make_example(asset, self.config, rng_of(asset.key), surface)
             except TooManyJoints as error:
                 self.skips.sample_error(sample, "too_many_joints", error)
                 continue
@@ -118,7 +122,8 @@ class TrainStream(_Stream):
     """Endless shuffled training examples, cut into `batches_per_epoch` batches per rank.
 
     Each worker's stream is seeded from (seed, rank, worker, epoch); `set_epoch` is called by
-    `EpochLoader` before it starts the workers of an epoch. With several datasets, each example
+    `EpochLoader` before each pass. The epoch lives in shared memory, so persistent workers (and
+    the assets their caches hold) see each new one. With several datasets, each example
     comes from dataset i with probability `weights[i]`. `resampled=True` draws shards with
     replacement (all ranks read all shards); `resampled=False` gives every rank and worker a
     disjoint subset of each dataset's shards, read in a new order each pass.
@@ -135,8 +140,9 @@ class TrainStream(_Stream):
         weights: list[float] | None = None,
         resampled: bool = True,
         shuffle_buffer: int = 256,
+        cache_bytes: int = 0,
     ):
-        super().__init__("train", datasets, config, batch_size, seed)
+        super().__init__("train", datasets, config, batch_size, seed, cache_bytes)
         weights = [1.0] * len(datasets) if weights is None else list(weights)
         if len(weights) != len(datasets) or min(weights) < 0 or sum(weights) <= 0:
             raise ValueError(f"train_weights {weights} do not fit {len(datasets)} train datasets")
@@ -144,10 +150,15 @@ class TrainStream(_Stream):
         self.batches_per_epoch = batches_per_epoch
         self.resampled = resampled
         self.shuffle_buffer = shuffle_buffer
-        self.epoch = 0
+        # Written by the main process, read by workers when a pass starts (so no lock).
+        self._epoch = multiprocessing.Value("q", 0, lock=False)
+
+    @property
+    def epoch(self) -> int:
+        return self._epoch.value
 
     def set_epoch(self, epoch: int) -> None:
-        self.epoch = epoch
+        self._epoch.value = epoch
 
     def __len__(self) -> int:
         return self.batches_per_epoch

@@ -169,8 +169,9 @@ def test_training_on_broken_shards_keeps_going(broken_dataset):
     for name in ("val-000000.tar", "val-000001.tar", "val-000002.tar"):
         (broken_dataset / name).rename(broken_dataset / name.replace("val", "train"))
     spec = str(broken_dataset / "train-*.tar")
-    for resampled in (True, False):
-        module = module_for_rank(0, 1, train=spec, resampled=resampled, batches_per_epoch=6, num_workers=2)
+    for resampled, cache_mb in ((True, 0), (False, 0), (True, 64)):  # a cache keeps no broken sample
+        module = module_for_rank(0, 1, train=spec, resampled=resampled, batches_per_epoch=6, num_workers=2,
+                                 cache_mb=cache_mb)
         got = batches(module, module.train_dataloader())
         assert len(got) == 6
         counts = Counter({key.split("/")[1]: n for key, n in module.skipped.items()})
