@@ -146,8 +146,18 @@ TABLE_COLUMNS = {"minutes": "{:.1f}", "samples": "{:.0f}", "val/cd_j2j": "{:.3f}
                  "val/joint": "{:.3f}"}
 
 
-def table(path: Path, every_row: int) -> None:
-    """Print one run as a markdown table: every `every_row`-th validation and the last."""
+def trend(rows: list[dict[str, float]], count: int, names=("val/cd_j2j", "val/iou")) -> dict[str, tuple[float, float]]:
+    """Per metric, its mean over the `count` rows before the last `count`, and over the last
+    `count`: whether a curve still improves at its end, beyond one row's noise."""
+    if count < 1 or len(rows) < 2 * count:
+        raise ValueError(f"a trend over {count} rows needs at least {2 * count} rows, the curve has {len(rows)}")
+    before, last = rows[-2 * count : -count], rows[-count:]
+    return {name: (sum(r[name] for r in before) / count, sum(r[name] for r in last) / count) for name in names}
+
+
+def table(path: Path, every_row: int, trend_rows: int = 0) -> None:
+    """Print one run as a markdown table: every `every_row`-th validation and the last; with
+    `trend_rows`, the means of the last rows against those before them."""
     rows = read_curve(path)
     shown = [r for i, r in enumerate(rows) if (i + 1) % every_row == 0 or i == len(rows) - 1]
     print("| " + " | ".join(name.removeprefix("val/") for name in TABLE_COLUMNS) + " |")
@@ -157,6 +167,10 @@ def table(path: Path, every_row: int) -> None:
                                 for name, fmt in TABLE_COLUMNS.items()) + " |")
     if rows and "val/random_cd_j2j" in rows[-1]:
         print(f"\nrandom surface points: CD-J2J {rows[-1]['val/random_cd_j2j']:.3f}")
+    if trend_rows:
+        means = trend(rows, trend_rows)
+        print(f"\nmean of the last {trend_rows} rows against the {trend_rows} before them: " + ", ".join(
+            f"{name.removeprefix('val/')} {before:.4f} -> {last:.4f}" for name, (before, last) in means.items()))
 
 
 def plot(curves: list[Path], out: Path) -> None:
@@ -215,6 +229,8 @@ def main(argv: list[str] | None = None) -> None:
     table_parser = commands.add_parser("table", help="print one curve as a markdown table")
     table_parser.add_argument("curve", type=Path)
     table_parser.add_argument("--every-row", type=int, default=1, help="show every k-th row")
+    table_parser.add_argument("--trend", type=int, default=0, metavar="K",
+                              help="also print the mean CD-J2J and IoU of the last K rows against the K before")
     args = parser.parse_args(argv)
     if args.command == "run":
         run(args.out, args.minutes, args.every, cli_args, args.steps, args.keep_checkpoints, args.anneal)
@@ -223,7 +239,7 @@ def main(argv: list[str] | None = None) -> None:
     elif args.command == "plot":
         plot(args.curves, args.out)
     else:
-        table(args.curve, args.every_row)
+        table(args.curve, args.every_row, args.trend)
 
 
 if __name__ == "__main__":

@@ -45,3 +45,11 @@ def test_the_rate_stays_at_its_peak_unless_annealed_over_the_steps(tmp_path, tin
 def test_anneal_needs_the_steps_to_decay_over(tmp_path, tiny_fit_args):
     with pytest.raises(ValueError, match="steps"):
         learning_curve.run(tmp_path / "c.csv", minutes=1, every=2, cli_args=[], anneal=True)
+
+
+def test_the_trend_compares_the_means_of_the_last_rows_with_those_before():
+    rows = [{"val/cd_j2j": cd, "val/iou": iou} for cd, iou in ((0.9, 0.0), (0.08, 0.1), (0.06, 0.2), (0.05, 0.3), (0.03, 0.5))]
+    means = learning_curve.trend(rows, 2)
+    assert means["val/cd_j2j"] == pytest.approx((0.07, 0.04)) and means["val/iou"] == pytest.approx((0.15, 0.4))
+    with pytest.raises(ValueError, match="at least 6 rows"):
+        learning_curve.trend(rows, 3)

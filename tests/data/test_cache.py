@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from rig_lightning.data import ExampleConfig, RigDataModule, TrainStream, resolve_urls
+from rig_lightning.data import EpochLoader, ExampleConfig, RigDataModule, TrainStream, resolve_urls
 from rig_lightning.data.cache import AssetCache, asset_bytes
 from rig_lightning.io.shards import SampleError, decode_sample, encode_sample
 
@@ -117,3 +117,21 @@ def test_persistent_workers_seed_each_epoch_like_fresh_ones(dataset):
         fresh.setup("fit")
         assert_same_batches(persistent[epoch], batches(fresh, fresh.train_dataloader()))
     assert not torch.equal(persistent[0][0]["points"], persistent[1][0]["points"])
+
+
+def test_spawned_persistent_workers_see_the_new_epoch(dataset):
+    """Under spawn (macOS's default) the stream, with its shared epoch, is pickled into workers."""
+    directory, _ = dataset
+    urls = resolve_urls(str(directory), "train")
+    config = ExampleConfig(num_points=16, max_joints=8, sibling_order="random", pose_probability=1.0)
+
+    def stream():
+        return TrainStream([urls], config, batch_size=2, seed=4, batches_per_epoch=2, shuffle_buffer=4,
+                           cache_bytes=2**20)
+
+    loader = EpochLoader(stream(), num_workers=1, multiprocessing_context="spawn")
+    spawned = [list(loader) for _ in range(2)]  # epochs 0 and 1 (no trainer: one per pass)
+    in_process = stream()
+    for epoch, got in enumerate(spawned):
+        in_process.set_epoch(epoch)
+        assert_same_batches(got, list(in_process))
