@@ -143,7 +143,8 @@ def main() -> None:
           f"pose augmentation on every sample ({rest_rate:.0f} samples/s without); with every asset "
           f"in its cache {cached:.0f} samples/s ({cached / posed:.1f}x)")
     print(f"training step of the small model, batch {args.batch_size}: {consumed:.1f} samples/s")
-    print(f"ratio (one worker / training): {posed / consumed:.1f}x (target >= 10x)")
+    print(f"ratio (one worker / training): {posed / consumed:.1f}x (target >= 10x); with the cache "
+          f"{cached / consumed:.1f}x")
 
 if __name__ == "__main__":
     main()
