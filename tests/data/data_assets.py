@@ -6,6 +6,7 @@ from __future__ import annotations
 from types import SimpleNamespace
 
 import numpy as np
+import torch
 import webdataset as wds
 
 from rig_lightning.io.shards import Asset, DatasetWriter, encode_sample
@@ -120,3 +121,15 @@ def broken_sample(key: str) -> dict:
 def fake_trainer(rank: int = 0, world_size: int = 1, epoch: int = 0):
     """What RigDataModule reads from its trainer, for simulating ranks in one process."""
     return SimpleNamespace(global_rank=rank, world_size=world_size, current_epoch=epoch)
+
+
+BATCH_FIELDS = ("points", "normals", "joints", "parents", "skin", "feature_size", "joint_mask")
+
+
+def assert_same_batches(first: list[dict], again: list[dict]) -> None:
+    """Two non-empty lists of batches with the same keys and tensors, batch by batch."""
+    assert len(first) == len(again) > 0
+    for a, b in zip(first, again):
+        assert a["__key__"] == b["__key__"]
+        for name in BATCH_FIELDS:
+            assert torch.equal(a[name], b[name]), name

@@ -5,24 +5,14 @@ import logging
 import numpy as np
 import pytest
 import torch
+from webdataset.tariterators import tarfile_samples
 
 from rig_lightning.data import EpochLoader, ExampleConfig, RigDataModule, TrainStream, resolve_urls
 from rig_lightning.data.cache import AssetCache, asset_bytes
 from rig_lightning.io.shards import SampleError, decode_sample, encode_sample
 
-from .data_assets import NUM_TRAIN, broken_sample, chain_asset, fake_trainer
+from .data_assets import NUM_TRAIN, assert_same_batches, broken_sample, chain_asset, fake_trainer
 from .test_streams import SMALL, batches
-
-FIELDS = ("points", "normals", "joints", "parents", "skin", "feature_size", "joint_mask")
-
-
-def assert_same_batches(first: list[dict], again: list[dict]) -> None:
-    assert len(first) == len(again) > 0
-    for a, b in zip(first, again):
-        assert a["__key__"] == b["__key__"]
-        for name in FIELDS:
-            assert torch.equal(a[name], b[name]), name
-
 
 def stream_passes(urls, cache_bytes: int, epochs=(0, 1, 2)) -> tuple[TrainStream, list[dict]]:
     """Every batch of one in-process TrainStream over `epochs`, posing every sample."""
@@ -48,15 +38,9 @@ def test_a_cached_stream_gives_the_batches_of_an_uncached_one(dataset):
     assert uncached.cache.entries == {} and uncached.cache.misses == 120
     # a kept asset is not changed by the examples made from it (posing, reordering)
     (url, key), (asset, _) = next(iter(cached.cache.entries.items()))
-    fresh = decode_sample(next(s for s in _raw_samples(url) if s["__key__"] == key))
+    fresh = decode_sample(next(s for s in tarfile_samples([{"url": url}]) if s["__key__"] == key))
     assert np.array_equal(asset.vertices, fresh.vertices) and np.array_equal(asset.rig.joints, fresh.rig.joints)
     assert np.array_equal(asset.rig.weights, fresh.rig.weights)
-
-
-def _raw_samples(url):
-    from webdataset.tariterators import tarfile_samples
-
-    return tarfile_samples([{"url": url}])
 
 
 def sample_of(index: int) -> dict:

@@ -10,8 +10,8 @@ import torch
 from rig_lightning.data import DataError, RigDataModule
 from rig_lightning.io.shards import encode_sample
 
-from .data_assets import NUM_VAL, broken_sample, chain_asset, chain_skeleton, fake_trainer, make_asset
-from .data_assets import shard_of_keys, write_dataset, write_shard
+from .data_assets import NUM_VAL, assert_same_batches, broken_sample, chain_asset, chain_skeleton, fake_trainer
+from .data_assets import make_asset, shard_of_keys, write_dataset, write_shard
 
 SMALL = dict(num_points=64, max_joints=8, batch_size=2, num_workers=2, shuffle_buffer=4)
 
@@ -74,11 +74,8 @@ def val_batches(directory, **kwargs) -> list[dict]:
 def test_same_seed_gives_identical_validation_batches(dataset):
     directory, _ = dataset
     first, again = val_batches(directory, seed=5), val_batches(directory, seed=5)
-    assert len(first) == len(again) > 1
-    for a, b in zip(first, again):
-        assert a["__key__"] == b["__key__"]
-        for name in ("points", "normals", "joints", "parents", "skin", "feature_size", "joint_mask"):
-            assert torch.equal(a[name], b[name]), name
+    assert len(first) > 1
+    assert_same_batches(first, again)
     other = val_batches(directory, seed=6)
     assert keys_of(other) == keys_of(first) and not torch.equal(other[0]["points"], first[0]["points"])
 
