@@ -48,7 +48,7 @@ def joint_errors(model, batches: list[dict]) -> dict[str, float]:
         kmax = int(batch["num_joints"].max())
         shape, out = model.encode(points, normals, batch["joints"][:, :kmax], batch["parents"][:, :kmax])
         steps = kmax + 1
-        drawn, _ = model.sample_joint(
+        drawn, _, _ = model.sample_joint(
             out.flatten(0, 1), shape.repeat_interleave(steps, 0), points.repeat_interleave(steps, 0),
             1.0, torch.Generator().manual_seed(index),
         )

@@ -2,7 +2,8 @@
 
 Each step k, for every sequence of the batch at once:
 1. the joint head samples j_k from the context Z_k (as an offset from a point chosen by the
-   joint pointer when the config has one: `RigAnything.sample_joint`);
+   joint pointer when the config has one: `RigAnything.sample_joint`). A pointer's "end" stops
+   the sequence (j_k is dropped); it is not allowed at k = 0 nor before `min_joints` joints;
 2. k = 0: j_k is the root. k > 0: the fusing module gives Z'_k and the connectivity module scores
    the k earlier joints and "self"; the argmax is the parent, and "self" means stop (j_k is
    dropped). Before `min_joints` joints exist, "self" is not allowed;
@@ -173,11 +174,14 @@ def _autoregress(model, ctx, points: Tensor, max_joints: int, min_count: Tensor,
     z = ctx.start()  # (n, d) = Z_0
     for k in range(max_joints):
         if given is None:
-            j, pointer_log_prob = model.sample_joint(z, ctx.shape, points, temperature, generator,
-                                                     pointer_temperature)  # (n, 3), (n,)
+            allow_end = (k > 0) & (k >= min_count)  # the root is never the end
+            j, pointer_log_prob, ended = model.sample_joint(
+                z, ctx.shape, points, temperature, generator, pointer_temperature, allow_end,
+            )  # (n, 3), (n,), (n,)
             if model.pointer is not None:
                 log_prob += torch.where(alive, pointer_log_prob, 0.0)
                 choices += alive.float()
+            alive &= ~ended  # the pointer's "end": joint k is not part of the skeleton
         else:
             j = given[:, k]
             alive &= k < min_count  # a given skeleton ends after its own joints

@@ -118,33 +118,42 @@ class RigAnything(nn.Module):
 
     def sample_joint(self, context: Tensor, shape: Tensor | None, points: Tensor,
                      temperature: float, generator: torch.Generator | None,
-                     pointer_temperature: float | None = None) -> tuple[Tensor, Tensor]:
+                     pointer_temperature: float | None = None,
+                     allow_end: Tensor | bool = True) -> tuple[Tensor, Tensor, Tensor]:
         """One joint (n, 3) per (n, d) context, given the (n, L, d) shape features and (n, L, 3)
-        points of its sequence (the features may be None without a joint pointer), and the (n,)
-        log-probability of the pointer's choice under the model (its logits at temperature 1;
-        zeros without a pointer), for the skeleton's score.
+        points of its sequence (the features may be None without a joint pointer); the (n,)
+        log-probability of the pointer's choice under the model (its logits at temperature 1,
+        "end" masked where not allowed; zeros without a pointer), for the skeleton's score; and
+        the (n,) bool "end" flags: the pointer chose "end", so the skeleton stops here.
 
-        With a pointer, random numbers in order: the choice of point (n draws), then the joint
-        head's. `temperature` scales the diffusion noise; `pointer_temperature` (None: the same)
-        divides the pointer's logits (0: the most likely candidate).
+        `allow_end` (bool or (n,) bool) says where "end" may be chosen: generation forbids it at
+        the root and before `min_joints`. With a pointer, random numbers in order: the choice of
+        point (n draws), then the joint head's. `temperature` scales the diffusion noise;
+        `pointer_temperature` (None: the same) divides the pointer's logits (0: the most likely
+        candidate).
         """
-        if self.pointer is None:  # the head's sample is the joint itself
+        if self.pointer is None:  # the head's sample is the joint itself; only connectivity stops
             joint = self.joint_head.sample(context, temperature, generator)
-            return joint, joint.new_zeros(len(joint))
+            never = torch.zeros(len(joint), dtype=torch.bool, device=joint.device)
+            return joint, joint.new_zeros(len(joint)), never
         rows = torch.arange(len(context), device=context.device)
+        num_points = points.shape[1]
         logits = self.pointer.logits(context[:, None], shape)[:, 0]  # (n, L + 1)
+        allow_end = torch.as_tensor(allow_end, device=logits.device).expand(len(logits))
+        logits[:, num_points] = logits[:, num_points].masked_fill(~allow_end, float("-inf"))
         pointer_temperature = temperature if pointer_temperature is None else pointer_temperature
         if pointer_temperature > 0:
             probs = (logits / pointer_temperature).softmax(-1)
             choice = torch.multinomial(probs, 1, generator=generator)[:, 0]  # (n,)
         else:
             choice = logits.argmax(-1)
-        point = choice.clamp(max=points.shape[1] - 1)  # "end" (index L) reads the last point
+        ended = choice == num_points
+        point = choice.clamp(max=num_points - 1)  # "end" (index L) reads the last point
         context = self.pointer.conditioned(context, shape[rows, point])
         joint = points[rows, point] + self.joint_head.sample(context, temperature, generator)
         end = joint.new_tensor(END_JOINT).expand_as(joint)
         log_prob = logits.float().log_softmax(-1)[rows, choice]
-        return torch.where((choice == points.shape[1])[:, None], end, joint), log_prob
+        return torch.where(ended[:, None], end, joint), log_prob, ended
 
     def connect_logits(self, fused: Tensor, keys: Tensor) -> Tensor:
         """(B, N, d) fused contexts, (B, M, d) joint keys -> (B, N, M + 1) logits; the last

@@ -6,6 +6,7 @@ import pytest
 import torch
 
 from rig_lightning.model import RigAnything, Skeleton
+from rig_lightning.model.rig_anything import END_JOINT
 
 from .model_helpers import random_batch, randomize_head
 
@@ -131,9 +132,10 @@ def test_parents_for_given_joints_form_a_tree_of_exactly_those_joints(tiny):
 
 
 def test_score_is_the_mean_of_the_pointer_and_connectivity_log_probabilities():
-    """With every logit zero, each choice has a known probability: the pointer's 1 / (L + 1)
-    at each of the M steps, the parent's 1 / (k + 1) among k joints and "self" at step k. Ties
-    go to joint 0, so no sequence stops before max_joints."""
+    """With every logit zero, each choice has a known probability: the pointer's 1 / L at the
+    root (where "end" is not allowed) and 1 / (L + 1) at the M - 1 other steps, the parent's
+    1 / (k + 1) among k joints and "self" at step k. The greedy pointer and parent take the first
+    of tied candidates (point 0, joint 0), so no sequence stops before max_joints."""
     model = RigAnything.from_preset("tiny", joint_pointer=True).eval()
     with torch.no_grad():
         for layer in (model.pointer.query, model.connect.out):
@@ -141,9 +143,33 @@ def test_score_is_the_mean_of_the_pointer_and_connectivity_log_probabilities():
             layer.bias.zero_()
     num_points, max_joints = 32, 5
     batch = random_batch(num_points, 4, [1] * 2, seed=6)
-    for skeleton in generate(model, batch, max_joints=max_joints):
+    for skeleton in generate(model, batch, max_joints=max_joints, pointer_temperature=0.0):
         assert len(skeleton.joints) == max_joints
-        pointer = max_joints * -torch.log(torch.tensor(num_points + 1.0))
+        pointer = -torch.log(torch.tensor(num_points + 0.0)) - (max_joints - 1) * torch.log(
+            torch.tensor(num_points + 1.0))
         parents = sum(-torch.log(torch.tensor(k + 1.0)) for k in range(1, max_joints))
         expected = (pointer + parents) / (max_joints + max_joints - 1)
         assert skeleton.score == pytest.approx(float(expected), abs=1e-5)
+
+
+@pytest.mark.parametrize("min_joints", [0, 1, 3])
+def test_the_pointer_end_stops_the_skeleton_but_never_at_the_root_nor_before_min_joints(min_joints):
+    """A pointer whose logits always favour "end" by 1e3: the root is a point (the end is masked
+    at step 0), and the skeleton ends at the first step the end is allowed, max(min_joints, 1),
+    with no joint at END_JOINT. Connectivity never stops it first: "self" scores like any parent
+    here, and ties go to joint 0."""
+    model = RigAnything.from_preset("tiny", joint_pointer=True).eval()
+    width = model.config.width
+    with torch.no_grad():
+        model.pointer.query.weight.zero_()
+        model.pointer.query.bias.fill_(1.0)  # every context asks the same query
+        model.pointer.key.weight.zero_()  # every point scores 0
+        model.pointer.end_key.fill_(1e3 / width ** 0.5)  # the end scores 1e3
+        model.connect.out.weight.zero_()
+        model.connect.out.bias.zero_()
+    batch = random_batch(32, 8, [1] * 3, seed=6)
+    for skeleton in generate(model, batch, max_joints=8, min_joints=min_joints):
+        assert_valid(skeleton, min_joints, 8)
+        assert len(skeleton.joints) == max(min_joints, 1)
+        far = (skeleton.joints - torch.tensor(END_JOINT)).norm(dim=-1)
+        assert torch.all(far > 0.2)  # every joint is near a point of the shape, none is the end

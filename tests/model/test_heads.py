@@ -55,7 +55,8 @@ def test_sampled_joint_is_the_chosen_point_plus_the_head_offset_or_the_end():
     context = torch.zeros(3, width)
     context[:2, 0] = 1
     context[2, 1] = 1  # sequence 2 ends
-    joint, log_prob = model.sample_joint(context, shape, points, 1.0, torch.Generator().manual_seed(5))
+    joint, log_prob, ended = model.sample_joint(context, shape, points, 1.0,
+                                               torch.Generator().manual_seed(5))
 
     generator = torch.Generator().manual_seed(5)  # the same draws: the choices, then the head's
     torch.multinomial(torch.ones(3, 5), 1, generator=generator)
@@ -64,19 +65,20 @@ def test_sampled_joint_is_the_chosen_point_plus_the_head_offset_or_the_end():
     offset = model.joint_head.sample(conditioned, 1.0, generator)
     torch.testing.assert_close(joint[:2], points[[0, 1], [2, 3]] + offset[:2])
     torch.testing.assert_close(joint[2], torch.tensor(END_JOINT))
+    assert ended.tolist() == [False, False, True]
     # the score's term: the model's log-probability of each choice (the end is candidate L = 4);
     # these logits make every choice all but certain
     candidates = pointer.logits(context[:, None], shape)[:, 0].log_softmax(-1)
     torch.testing.assert_close(log_prob, candidates[torch.arange(3), torch.tensor([2, 3, 4])])
     assert torch.all(log_prob > -1e-3) and torch.all(log_prob <= 0)
     # temperature 0: the most likely candidate (no draw for the choice), the same choices
-    greedy, _ = model.sample_joint(context, shape, points, 0.0, torch.Generator().manual_seed(5))
+    greedy, _, _ = model.sample_joint(context, shape, points, 0.0, torch.Generator().manual_seed(5))
     offset = model.joint_head.sample(conditioned, 0.0, torch.Generator().manual_seed(5))
     torch.testing.assert_close(greedy[:2], points[[0, 1], [2, 3]] + offset[:2])
     torch.testing.assert_close(greedy[2], torch.tensor(END_JOINT))
     # the pointer's own temperature: 0 takes the choice without a draw, and the head's noise
     # keeps temperature 1, so the head's draws come first from the generator
-    greedy_choice, _ = model.sample_joint(context, shape, points, 1.0, torch.Generator().manual_seed(5),
+    greedy_choice, _, _ = model.sample_joint(context, shape, points, 1.0, torch.Generator().manual_seed(5),
                                           pointer_temperature=0.0)
     offset = model.joint_head.sample(conditioned, 1.0, torch.Generator().manual_seed(5))
     torch.testing.assert_close(greedy_choice[:2], points[[0, 1], [2, 3]] + offset[:2])
