@@ -1,0 +1,67 @@
+"""Single-file readers of rigged meshes, by file suffix.
+
+`rig-data convert` finds its inputs by these suffixes and reads each with `read_rigged`. A reader
+takes the file and the weight-sum tolerance (`mesh.settle_weight_sums`) and returns a
+`RiggedMesh` or raises `RigFileError`. A format whose reader needs an optional package names it
+in `needs`; without the package, `read_rigged` raises one `RigFileError` that says what to
+install. RigNet's obj + rig_info pairs are read as pairs by `convert` itself, not from here.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+from .gltf import read_gltf
+from .mesh import RiggedMesh, RigFileError
+
+Reader = Callable[[Path, float], RiggedMesh]
+
+
+@dataclass(frozen=True)
+class Format:
+    """A rigged-mesh format: its name (the report's `format`), file suffixes (lower case, with
+    the dot), the reader, and the optional package it needs (None: always available) with the
+    install hint shown when that package is missing."""
+
+    name: str
+    suffixes: tuple[str, ...]
+    read: Reader
+    needs: str | None = None
+    install: str | None = None
+
+    def available(self) -> bool:
+        if self.needs is None:
+            return True
+        try:
+            __import__(self.needs)
+        except ImportError:
+            return False
+        return True
+
+
+def _read_gltf(path: Path, tolerance: float) -> RiggedMesh:
+    return read_gltf(path, renormalize_tolerance=tolerance)
+
+
+FORMATS: list[Format] = [
+    Format("gltf", (".glb", ".gltf"), _read_gltf),
+]
+
+
+def format_of(path: str | Path) -> Format | None:
+    """The format of a file by its suffix (None: not a rigged-mesh format we know)."""
+    suffix = Path(path).suffix.lower()
+    return next((f for f in FORMATS if suffix in f.suffixes), None)
+
+
+def read_rigged(path: str | Path, renormalize_tolerance: float = 0.0) -> RiggedMesh:
+    """Read one rigged-mesh file with the reader of its format."""
+    path = Path(path)
+    fmt = format_of(path)
+    if fmt is None:
+        raise RigFileError(path, None, f"unknown format {path.suffix!r}")
+    if not fmt.available():
+        raise RigFileError(path, None, f"reading {fmt.name} needs {fmt.needs}: {fmt.install}")
+    return fmt.read(path, renormalize_tolerance)
