@@ -1,6 +1,7 @@
 """`rig-data convert`: real rigged files to training shards, with a report of every asset.
 
-Inputs are files or folders (searched recursively) holding glTF/GLB skins and RigNet pairs
+Inputs are files or folders (searched recursively) holding single-file rigged meshes of any format
+in the reader registry (`rig_lightning.io.readers.FORMATS`: glTF/GLB, ...) and RigNet pairs
 (`obj/<id>.obj` + `rig_info/<id>.txt`, likewise `obj_remesh/` + `rig_info_remesh/`, or `<id>.obj`
 beside `<id>_rig.txt`). Each asset is read (`rig_lightning.io`), checked against the paper's filter
 rules (`FilterRules`), moved to the metric frame, given per-joint feature sizes, and written with
@@ -20,14 +21,13 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from rig_lightning.io.gltf import read_gltf
 from rig_lightning.io.mesh import RENORMALIZE_TOLERANCE, RiggedMesh, RigFileError
+from rig_lightning.io.readers import FORMATS, format_of, read_rigged
 from rig_lightning.io.rignet import read_rignet
 from rig_lightning.io.shards import Asset, DatasetWriter
 from rig_lightning.metrics.functional import feature_size
 from rig_lightning.rig import MAX_JOINTS, Frame, Rig, RigError
 
-GLTF_SUFFIXES = (".glb", ".gltf")
 SIDECAR_SUFFIX = ".meta.json"  # `<name>.meta.json` beside an asset's main file: category, license, source
 
 
@@ -48,19 +48,19 @@ class FilterRules:
 
 @dataclass
 class Candidate:
-    """One asset found among the inputs: a glTF file or a RigNet obj with its rig file."""
+    """One asset found among the inputs: a file of a registered format or a RigNet obj with its
+    rig file."""
 
-    path: Path  # the .gltf/.glb or .obj
+    path: Path  # the rigged file, or the RigNet obj
     source: str  # path relative to the input it was found under
     rig_path: Path | None = None  # RigNet rig_info / _rig.txt
     problem: str | None = None  # found, but cannot be converted (e.g. an obj without rig file)
-    format: str = field(init=False)  # "gltf", "rignet", or "unknown" for files of other types
+    format: str = field(init=False)  # a `readers.Format` name, "rignet", or "unknown"
 
     def __post_init__(self):
-        suffix = self.path.suffix.lower()
-        self.format = (
-            "gltf" if suffix in GLTF_SUFFIXES else "rignet" if suffix in (".obj", ".txt") else "unknown"
-        )
+        fmt = format_of(self.path)
+        rignet = self.path.suffix.lower() in (".obj", ".txt")
+        self.format = fmt.name if fmt else "rignet" if rignet else "unknown"
 
 
 # ---------------------------------------------------------------------------------------------
@@ -128,7 +128,7 @@ def find_inputs(inputs: list[Path]) -> list[Candidate]:
             continue
         for path in files:
             source, suffix = _relative(path, base), path.suffix.lower()
-            if suffix in GLTF_SUFFIXES:
+            if format_of(path) is not None:
                 add(Candidate(path, source))
             elif suffix == ".obj":
                 rig = rig_file_of(path)
@@ -148,8 +148,14 @@ def find_inputs(inputs: list[Path]) -> list[Candidate]:
                 else:
                     add(Candidate(obj, _relative(obj, base), path))
             elif not given.is_dir():
-                add(Candidate(path, source, problem="not a .glb, .gltf, .obj or RigNet rig file"))
+                add(Candidate(path, source, problem=f"unknown format {suffix!r} ({known_formats()})"))
     return sorted(found.values(), key=lambda c: str(c.path))
+
+
+def known_formats() -> str:
+    """The inputs `convert` reads, for messages: every registered suffix and the RigNet pair."""
+    suffixes = ", ".join(suffix for fmt in FORMATS for suffix in fmt.suffixes)
+    return f"reads {suffixes}, and .obj with a RigNet rig file"
 
 
 # ---------------------------------------------------------------------------------------------
@@ -240,8 +246,8 @@ def _sidecar(path: Path) -> dict:
 
 
 def _load(candidate: Candidate, rules: FilterRules) -> RiggedMesh:
-    if candidate.format == "gltf":
-        return read_gltf(candidate.path, renormalize_tolerance=rules.renormalize_tolerance)
+    if candidate.format != "rignet":
+        return read_rigged(candidate.path, rules.renormalize_tolerance)
     return read_rignet(candidate.path, candidate.rig_path, renormalize_tolerance=rules.renormalize_tolerance)
 
 

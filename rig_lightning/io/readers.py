@@ -51,9 +51,11 @@ FORMATS: list[Format] = [
 
 
 def format_of(path: str | Path) -> Format | None:
-    """The format of a file by its suffix (None: not a rigged-mesh format we know)."""
-    suffix = Path(path).suffix.lower()
-    return next((f for f in FORMATS if suffix in f.suffixes), None)
+    """The format of a file by its suffix, the longest that matches (`.mesh.xml` before `.xml`);
+    None: not a rigged-mesh format we know."""
+    name = Path(path).name.lower()
+    matches = [(len(s), f) for f in FORMATS for s in f.suffixes if name.endswith(s)]
+    return max(matches, key=lambda match: match[0])[1] if matches else None
 
 
 def read_rigged(path: str | Path, renormalize_tolerance: float = 0.0) -> RiggedMesh:

@@ -263,7 +263,7 @@ def test_explicit_files_and_missing_paths(tmp_path):
     found = {c.path.name: c for c in find_inputs(inputs)}
     assert set(found) == {"3.obj", "a.glb", "mesh.ply", "missing.glb"}  # a.glb once, 3.txt through its obj
     assert found["3.obj"].rig_path == tmp_path / "rig_info" / "3.txt" and found["3.obj"].problem is None
-    assert found["mesh.ply"].problem == "not a .glb, .gltf, .obj or RigNet rig file"
+    assert found["mesh.ply"].problem.startswith("unknown format '.ply' (reads .glb, .gltf")
     assert found["missing.glb"].problem == "no such file or folder"
     report = run_convert(inputs, tmp_path / "out")
     assert [e["status"] for e in report["assets"]].count("kept") == 2
