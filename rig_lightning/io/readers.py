@@ -15,6 +15,8 @@ from pathlib import Path
 
 from .gltf import read_gltf
 from .mesh import RiggedMesh, RigFileError
+from .pmd import read_pmd
+from .spm import read_spm
 
 Reader = Callable[[Path, float], RiggedMesh]
 
@@ -47,6 +49,8 @@ def _read_gltf(path: Path, tolerance: float) -> RiggedMesh:
 
 FORMATS: list[Format] = [
     Format("gltf", (".glb", ".gltf"), _read_gltf),
+    Format("0ad-pmd", (".pmd",), lambda path, tolerance: read_pmd(path, renormalize_tolerance=tolerance)),
+    Format("spm", (".spm",), lambda path, tolerance: read_spm(path, renormalize_tolerance=tolerance)),
 ]
 
 
