@@ -9,12 +9,15 @@ install. RigNet's obj + rig_info pairs are read as pairs by `convert` itself, no
 
 from __future__ import annotations
 
+import importlib.util
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+from . import assimp, blender
 from .gltf import read_gltf
 from .mesh import RiggedMesh, RigFileError
+from .mujoco_skin import read_mujoco_skin
 from .pmd import read_pmd
 from .spm import read_spm
 
@@ -32,15 +35,14 @@ class Format:
     read: Reader
     needs: str | None = None
     install: str | None = None
+    found: Callable[[], bool] | None = None  # how to tell `needs` is there; default: a module of that name
 
     def available(self) -> bool:
         if self.needs is None:
             return True
-        try:
-            __import__(self.needs)
-        except ImportError:
-            return False
-        return True
+        if self.found is not None:
+            return self.found()
+        return importlib.util.find_spec(self.needs) is not None  # found, not imported (bpy is 1 GB)
 
 
 def _read_gltf(path: Path, tolerance: float) -> RiggedMesh:
@@ -51,6 +53,9 @@ FORMATS: list[Format] = [
     Format("gltf", (".glb", ".gltf"), _read_gltf),
     Format("0ad-pmd", (".pmd",), lambda path, tolerance: read_pmd(path, renormalize_tolerance=tolerance)),
     Format("spm", (".spm",), lambda path, tolerance: read_spm(path, renormalize_tolerance=tolerance)),
+    Format(
+        "mujoco-skin", (".skn",), lambda path, tolerance: read_mujoco_skin(path, renormalize_tolerance=tolerance)
+    ),
 ]
 
 
