@@ -56,6 +56,9 @@ FORMATS: list[Format] = [
     Format(
         "mujoco-skin", (".skn",), lambda path, tolerance: read_mujoco_skin(path, renormalize_tolerance=tolerance)
     ),
+    Format("fbx", (".fbx",), blender.read_with_blender, "bpy", blender.INSTALL),
+    Format("collada", (".dae",), blender.read_with_blender, "bpy", blender.INSTALL),
+    Format("assimp", assimp.SUFFIXES, assimp.read_with_assimp, "assimp", assimp.INSTALL, assimp.found),
 ]
 
 
