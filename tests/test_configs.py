@@ -13,7 +13,7 @@ from rig_lightning.model.config import PRESETS
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 EXPERIMENTS = sorted(CONFIGS.glob("*.yaml"))
 GROUP_FILES = sorted(path for group in ("data", "trainer", "logger") for path in (CONFIGS / group).glob("*.yaml"))
-PRESET_OF_EXPERIMENT = {"quickstart": "small", "synthetic_small": "small", "paper": "paper"}
+PRESET_OF_EXPERIMENT = {"quickstart": "small", "synthetic_small": "small", "campaign": "small", "paper": "paper"}
 PRECISION_OF_ACCELERATOR = {"cpu": "32-true", "gpu": "bf16-mixed"}
 
 

@@ -14,6 +14,7 @@ Presets:
 - ``"small"``: a few million parameters that train usefully on 2 CPU cores; its heads, diffusion
   settings and joint pointer are the ones docs/learning_speed.md found to learn fastest per CPU
   minute.
+- ``"base"``: `small` scaled up (256 points, width 256, depth 6) with its heads and settings.
 - ``"tiny"``: for unit tests, runs in milliseconds.
 """
 
@@ -82,7 +83,7 @@ class RigAnythingConfig:
 
     @classmethod
     def from_preset(cls, name: str, **overrides) -> RigAnythingConfig:
-        """The named preset (``"paper"``, ``"small"``, ``"tiny"``) with fields replaced by `overrides`."""
+        """The named preset (``"paper"``, ``"small"``, ``"base"``, ``"tiny"``) with fields replaced by `overrides`."""
         if name not in PRESETS:
             raise KeyError(f"unknown preset {name!r}; choose from {sorted(PRESETS)}")
         return replace(PRESETS[name], **overrides)
@@ -111,6 +112,27 @@ PRESETS: dict[str, RigAnythingConfig] = {
         joint_pointer=True,  # docs/learning_speed.md: better than random surface points in 6 minutes
         prefix_noise=0.01,  # free per step; ahead of none with one seed, level with another
         #                     (docs/learning_speed.md, sections 10 and 11)
+    ),
+    "base": RigAnythingConfig(
+        # `small` at twice the points and width and 1.5x the depth: the larger candidate the
+        # 2-hour comparison of networks measures against `small` (docs/learning_speed.md)
+        num_points=256,
+        max_joints=64,
+        width=256,
+        depth=6,
+        heads=8,
+        mlp_hidden=1024,
+        tokenizer_hidden=256,
+        fuse_hidden=512,
+        pair_hidden=64,
+        head_width=128,
+        head_depth=3,
+        sampling_steps=20,
+        diffusion_batch_mul=4,
+        diffusion_target="v",
+        joint_scale=16.0,
+        joint_pointer=True,
+        prefix_noise=0.01,
     ),
     "tiny": RigAnythingConfig(
         num_points=64,

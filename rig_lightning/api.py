@@ -1,0 +1,71 @@
+"""The Python API: a mesh in, a rig out, in three lines.
+
+    import trimesh, rig_lightning
+    mesh = trimesh.load("creature.obj", force="mesh")
+    rig = rig_lightning.rig_mesh(mesh.vertices, mesh.faces)  # the shipped model
+
+`rig_mesh` runs what `rig-lightning rig` runs for one mesh (docs/downstream.md): the mesh moved
+to the model input frame, the best of `samples` generated skeletons, skin weights for every
+vertex, and the joints moved back to the mesh's own units and placement.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from rig_lightning.export import load_model as load_model_file
+from rig_lightning.export import resolve_model_path
+from rig_lightning.io.mesh import check_mesh
+from rig_lightning.model import RigAnything
+from rig_lightning.rig import Frame
+from rig_lightning.rigging import RigOptions, generate_skeleton, skin_mesh
+
+
+@dataclass
+class MeshRig:
+    """A generated rig of a mesh, in the mesh's own units.
+
+    joints: (K, 3) float32; parents: (K,) int64, -1 for the root, parents[k] < k otherwise;
+    names: K joint names; skin_weights: (V, K) float32 over the mesh's vertices, rows summing to
+    1 (at most 4 non-zero, as glTF skins hold); score: the mean log-probability the model gave
+    the skeleton's choices (higher: more self-consistent).
+    """
+
+    joints: np.ndarray
+    parents: np.ndarray
+    names: list[str]
+    skin_weights: np.ndarray
+    score: float
+
+
+def load_model(path: str | None = None) -> RigAnything:
+    """The network in eval mode on the CPU: from an exported folder or a `.ckpt`, or the model
+    shipped inside the package when `path` is None."""
+    return load_model_file(resolve_model_path(path))
+
+
+def rig_mesh(vertices, faces, *, model: RigAnything | str | None = None, samples: int = 4,
+             seed: int = 0, max_joints: int | None = None) -> MeshRig:
+    """Rig a triangle mesh: (V, 3) vertices and (F, 3) vertex indices (numpy arrays, lists or
+    anything array-like, in any units). `model`: a loaded network, a path as for `load_model`,
+    or None (the shipped model). `samples` skeletons are generated and the best-scored is kept;
+    `seed` makes the result repeatable; `max_joints` caps the joints (default: the model's
+    limit). Raises RigFileError (a bad mesh) or ValueError (bad settings)."""
+    vertices = np.asarray(vertices, np.float32)
+    faces = np.asarray(faces, np.int64)
+    check_mesh(vertices, faces, "mesh")
+    network = model if isinstance(model, RigAnything) else load_model(model)
+    limit = network.config.max_joints
+    options = RigOptions(samples=samples, seed=seed, max_joints=limit if max_joints is None else max_joints)
+    if samples < 1 or not 1 <= options.max_joints:
+        raise ValueError(f"need samples >= 1 and max_joints >= 1; got {samples} and {max_joints}")
+    frame = Frame.of(vertices)
+    unit = frame.to_unit(vertices)
+    with torch.inference_mode():
+        skeleton, points, normals = generate_skeleton(network, unit, faces, options)
+        weights, _ = skin_mesh(network, points, normals, skeleton, unit, faces, options)
+    joints = frame.from_unit(skeleton.joints.numpy()).astype(np.float32)
+    names = [f"joint_{k}" for k in range(len(joints))]
+    return MeshRig(joints, skeleton.parents.numpy().astype(np.int64), names, weights, skeleton.score)
