@@ -203,11 +203,9 @@ def _parity_inside(mesh: trimesh.Trimesh, points: np.ndarray) -> np.ndarray:
     return votes * 2 > len(directions)
 
 
-def broken_rule(
-    mesh: RiggedMesh, unit_vertices: np.ndarray, unit_joints: np.ndarray, rules: FilterRules
-) -> str | None:
+def broken_rule(mesh: RiggedMesh, outside: np.ndarray, rules: FilterRules) -> str | None:
     """The first filter rule the asset breaks (as a sentence), or None. The rig is already a
-    valid tree (the readers validate it)."""
+    valid tree (the readers validate it); `outside` is `joints_outside` in the metric frame."""
     rig = mesh.rig
     if rig.num_joints > rules.max_joints:
         return f"{rig.num_joints} joints, more than the limit of {rules.max_joints}"
@@ -216,7 +214,6 @@ def broken_rule(
             f"too simple: {len(mesh.vertices)} vertices and {len(mesh.faces)} faces "
             f"(the minimum is {rules.min_vertices} and {rules.min_faces})"
         )
-    outside = joints_outside(unit_vertices, mesh.faces, unit_joints)
     worst = int(outside.argmax())
     if outside[worst] > rules.outside_tolerance:
         count = int((outside > rules.outside_tolerance).sum())
@@ -225,6 +222,33 @@ def broken_rule(
             f"outside it ({count} joints beyond the tolerance {rules.outside_tolerance}, metric frame)"
         )
     return None
+
+
+def prune_ground_root(rig: Rig, outside: np.ndarray, tolerance: float) -> tuple[Rig, np.ndarray, str | None]:
+    """Game rigs often stand on a root bone at the feet, outside the mesh, with no skin weight and
+    the hips as its one child; it would fail the alignment rule though it moves nothing. Such
+    roots are pruned (repeatedly) and the child becomes the root. Returns the rig, the `outside`
+    of its joints, and the note (None when nothing was pruned)."""
+    parents, weighted = np.asarray(rig.parents), rig.weights.sum(0) > 0
+    root, pruned = int(np.flatnonzero(parents < 0)[0]), []
+    while True:
+        children = np.flatnonzero(parents == root)
+        if len(children) != 1 or weighted[root] or outside[root] <= tolerance:
+            break
+        pruned.append(root)
+        root = int(children[0])
+    if not pruned:
+        return rig, outside, None
+    keep = np.setdiff1d(np.arange(rig.num_joints), pruned)
+    parents = parents.copy()
+    parents[root] = -1  # pruned joints are referenced by nothing kept
+    repaired = Rig(rig.joints, parents, rig.names, rig.weights).reordered(keep)
+    names = ", ".join(f"{rig.names[k]!r} ({outside[k]:.3f} outside)" for k in pruned)
+    note = (
+        f"pruned the root {names}: no skin weight, outside the mesh (metric frame), one child; "
+        f"{rig.names[root]!r} is the root"
+    )
+    return repaired, outside[keep], note
 
 
 # ---------------------------------------------------------------------------------------------
@@ -283,17 +307,20 @@ def convert_one(candidate: Candidate, rules: FilterRules) -> tuple[Asset | None,
         frame = Frame.of(mesh.vertices)
     except (RigFileError, RigError) as error:
         return None, {**entry, "status": "dropped", "reason": _reason(error, candidate)}
-    rig = mesh.rig
+    vertices = frame.to_unit(mesh.vertices)
+    outside = joints_outside(vertices, mesh.faces, frame.to_unit(mesh.rig.joints))
+    rig, outside, note = prune_ground_root(mesh.rig, outside, rules.outside_tolerance)
+    mesh = RiggedMesh(mesh.vertices, mesh.faces, rig, mesh.notes + ([note] if note else []))
     entry.update(
         num_joints=rig.num_joints,
         num_vertices=len(mesh.vertices),
         num_faces=len(mesh.faces),
         notes=mesh.notes,
     )
-    vertices, joints = frame.to_unit(mesh.vertices), frame.to_unit(rig.joints)
-    reason = broken_rule(mesh, vertices, joints, rules)
+    reason = broken_rule(mesh, outside, rules)
     if reason:
         return None, {**entry, "status": "dropped", "reason": reason}
+    joints = frame.to_unit(rig.joints)
     asset = Asset(
         key="",
         vertices=vertices,

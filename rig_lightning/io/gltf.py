@@ -11,7 +11,8 @@
   unindexed triangles, strips and fans.
 - A joint's parent is its nearest ancestor node that is also a joint (of any skin used).
 - Helper bones (no weight on themselves or any descendant joint) are pruned. If more than one root
-  remains, each carrying weight, the file is rejected ("several roots").
+  remains, each carrying weight, they are joined under their nearest common ancestor node, which
+  becomes a joint (with a note); without one the file is rejected ("several roots").
 - Weight rows off 1 are handled by `mesh.settle_weight_sums`.
 """
 
@@ -263,6 +264,23 @@ def read_gltf(path: str | Path, *, renormalize_tolerance: float = 0.0) -> Rigged
     joint_nodes = list(column)  # in column order
     joint_parents = np.asarray([_nearest_joint(n, parent, column, include_self=False) for n in joint_nodes])
     kept = np.flatnonzero(_weighted_or_above(joint_parents, weights))
+    roots = [joint_nodes[k] for k in kept if joint_parents[k] < 0]
+    if len(roots) > 1:  # join them under the nearest node above them all, made a joint
+        ancestor = _common_ancestor(parent, roots)
+        if ancestor < 0:
+            names = ", ".join(repr(_node_name(nodes, n)) for n in roots)
+            raise file.fail(f"several roots: {names} each carry skin weight, and no node holds them all")
+        # placed like a rigid part: rest-pose world -> a root's local frame -> its bind pose
+        bind = binds[column[roots[0]]] @ np.linalg.inv(world[roots[0]]) @ world[ancestor]
+        column[ancestor], binds = len(joint_nodes), np.concatenate([binds, bind[None]])
+        weights = np.concatenate([weights, np.zeros((len(weights), 1), weights.dtype)], 1)
+        joint_nodes.append(ancestor)
+        joint_parents = np.asarray([_nearest_joint(n, parent, column, include_self=False) for n in joint_nodes])
+        kept = np.flatnonzero(_weighted_or_above(joint_parents, weights))  # the ancestor holds weighted roots
+        notes.append(
+            f"joined the roots {', '.join(repr(_node_name(nodes, n)) for n in roots)} under their common "
+            f"ancestor node {_node_name(nodes, ancestor)!r}, added as a joint at its rest position"
+        )
     if len(kept) < len(joint_nodes):
         pruned = [_node_name(nodes, n) for k, n in enumerate(joint_nodes) if k not in kept]
         more = ", ..." if len(pruned) > 8 else ""
@@ -271,9 +289,6 @@ def read_gltf(path: str | Path, *, renormalize_tolerance: float = 0.0) -> Rigged
     new_index[kept] = np.arange(len(kept))
     parents = np.where(joint_parents[kept] < 0, -1, new_index[joint_parents[kept]])  # kept: parents are kept
     names = unique_names([_node_name(nodes, joint_nodes[k]) for k in kept])
-    if (parents < 0).sum() > 1:
-        roots = ", ".join(repr(names[k]) for k in np.flatnonzero(parents < 0))
-        raise file.fail(f"several roots: {roots} each carry skin weight")
     rig = Rig(binds[kept, :3, 3], parents, names, weights[:, kept])
     try:
         rig.validate(len(vertices))
@@ -360,6 +375,20 @@ def _geometry(file, mesh_nodes, parent, world, column, binds, notes):
     vertices, faces = np.concatenate(vertices).astype(np.float32), np.concatenate(faces)
     check_mesh(vertices, faces, file.path)
     return vertices, faces.astype(np.int32), np.concatenate(weights)
+
+
+def _common_ancestor(parent: np.ndarray, nodes: list[int]) -> int:
+    """The nearest node that is an ancestor of all `nodes` (not one of them), or -1."""
+
+    def ancestors(node: int) -> list[int]:
+        chain = []
+        while parent[node] >= 0:
+            node = int(parent[node])
+            chain.append(node)
+        return chain
+
+    shared = set.intersection(*(set(ancestors(n)) for n in nodes[1:]))
+    return next((a for a in ancestors(nodes[0]) if a in shared), -1)
 
 
 def _node_name(nodes, index: int) -> str:

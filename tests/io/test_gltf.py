@@ -376,7 +376,7 @@ def edit_ibm_count(gltf):
 @pytest.mark.parametrize(
     "kwargs, message",
     [
-        ({"parents": (None, None)}, "several roots: 'a', 'b' each carry skin weight"),
+        ({"parents": (None, None)}, "several roots: 'a', 'b' each carry skin weight, and no node holds them all"),
         ({"weights": np.tile([0.5, 0.3, 0, 0], (4, 1))}, "skin weights of vertex 0 sum to 0.8000, not 1"),
         (
             {"positions": np.array([[0, 0, 0], [1, 0, 0], [np.nan, 1, 0], [1, 1, 0]])},
@@ -416,6 +416,36 @@ def test_bad_skins(tmp_path, kwargs, message):
     with pytest.raises(RigFileError) as caught:
         read_gltf(path)
     assert str(caught.value).startswith(f"{path}: ") and message in str(caught.value), str(caught.value)
+
+
+def test_several_roots_are_joined_under_their_common_ancestor(tmp_path):
+    """Weighted joints `a` and `b` under a node `group` that is not a joint of the skin; the
+    bind pose is the rest pose moved by +5 in x (an armature offset): `group` becomes the root,
+    placed as its rest transform seen from `a`'s bind, (5, 0, 2)."""
+    builder = SceneBuilder()
+    group = builder.node(None, name="group", translation=[0, 0, 2])
+    a = builder.node(group, name="a", translation=[0, 0.5, 0])
+    b = builder.node(group, name="b", translation=[0, 1, 0])
+    binds = [[5, 0.5, 2], [5, 1, 2]]
+    ibm = np.stack([np.linalg.inv(trimesh.transformations.translation_matrix(t)).T.reshape(16) for t in binds])
+    builder.gltf.skins.append(pygltflib.Skin(joints=[a, b], inverseBindMatrices=builder.accessor(ibm, FLOAT, "MAT4")))
+    primitive = pygltflib.Primitive(
+        attributes=pygltflib.Attributes(
+            POSITION=builder.accessor(np.array([[5, 0, 2], [6, 0, 2], [5, 1, 2], [6, 1, 2]]), FLOAT, "VEC3"),
+            JOINTS_0=builder.accessor(np.tile([0, 1, 0, 0], (4, 1)), USHORT, "VEC4"),
+            WEIGHTS_0=builder.accessor(np.array([[1, 0, 0, 0], [1, 0, 0, 0], [0, 1, 0, 0], [0, 1, 0, 0]]), FLOAT, "VEC4"),
+        ),
+        indices=builder.accessor(np.array([0, 1, 2, 1, 3, 2]), USHORT, "SCALAR"),
+    )
+    builder.node(None, mesh=builder.mesh(primitive), skin=0)
+    mesh = read_gltf(builder.save(tmp_path / "two_roots.glb"))
+    assert mesh.rig.names == ["a", "b", "group"]
+    np.testing.assert_array_equal(mesh.rig.parents, [2, 2, -1])
+    np.testing.assert_allclose(mesh.rig.joints, [[5, 0.5, 2], [5, 1, 2], [5, 0, 2]], atol=1e-6)
+    np.testing.assert_allclose(mesh.rig.weights[:, 2], 0)
+    assert mesh.notes == [
+        "joined the roots 'a', 'b' under their common ancestor node 'group', added as a joint at its rest position"
+    ]
 
 
 def test_weights_within_tolerance_are_renormalised(tmp_path):

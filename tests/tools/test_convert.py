@@ -310,3 +310,33 @@ def test_a_joint_inside_overlapping_closed_pieces_is_inside():
     mesh = trimesh.util.concatenate([a, b])
     joints = np.array([[0, 0, 0], [1.2, 0, 0], [3, 0, 0]], float)
     np.testing.assert_allclose(convert.joints_outside(mesh.vertices, mesh.faces, joints), [0, 0, 1.5], atol=0.01)
+
+
+
+def with_ground_root(rig: Rig, at, children=(0,)) -> Rig:
+    """The rig under a new weightless root joint `ground` at `at`, the parent of the old joints
+    `children` (the old root among them)."""
+    parents = np.concatenate([[-1], np.asarray(rig.parents) + 1])
+    parents[np.asarray(children) + 1] = 0
+    weights = np.concatenate([np.zeros((len(rig.weights), 1)), rig.weights], 1)
+    return Rig(np.vstack([at, rig.joints]), parents, ["ground"] + rig.names, weights)
+
+
+def test_a_weightless_ground_root_is_pruned(tmp_path):
+    """How most game rigs stand: a root at the floor, 0.3 below the capsule's bottom (0.21 in the
+    metric frame, past the 0.05 tolerance), no weight, the hips its one child. Pruned and noted;
+    the same root with a second child, or inside the mesh, stays and is judged as before."""
+    vertices, faces, rig = creature()
+    write_glb(tmp_path / "game.glb", vertices, faces, with_ground_root(rig, [0, 0, -1.0]))
+    write_glb(tmp_path / "two_children.glb", vertices, faces, with_ground_root(rig, [0, 0, -1.0], children=(0, 2)))
+    write_glb(tmp_path / "inside.glb", vertices, faces, with_ground_root(rig, [0, 0, -0.6]))
+    report = run_convert([tmp_path], tmp_path / "out")
+    game, inside, two = (entry(report, name) for name in ("game.glb", "inside.glb", "two_children.glb"))
+    assert game["status"] == "kept" and game["num_joints"] == 4
+    assert game["notes"] == [
+        "pruned the root 'ground' (0.214 outside): no skin weight, outside the mesh (metric frame), "
+        "one child; 'bone_0' is the root"
+    ]
+    assert_same_rig_in_metric_frame(read_shards(tmp_path / "out")["game"], vertices, faces, rig, top4(rig.weights))
+    assert two["status"] == "dropped" and "joint 'ground' lies 0.214 outside it" in two["reason"]
+    assert inside["status"] == "kept" and inside["num_joints"] == 5 and inside["notes"] == []
