@@ -1,4 +1,4 @@
-"""`rig-data`: make and inspect training shards (synth, convert, stats)."""
+"""`rig-data`: make and inspect training shards (synth, convert, packages, stats)."""
 from __future__ import annotations
 
 import argparse
@@ -26,6 +26,28 @@ def convert(inputs: list[Path], out: Path, shard_size: int = 256) -> int:
     kept = sum(1 for entry in report["assets"] if entry["status"] == "kept")
     print(f"kept {kept} of {len(report['assets'])} assets; report: {out / 'report.json'}")
     return 0 if kept or not report["assets"] else 1
+
+
+def packages(out: Path, cache: Path, package: list[str] | None = None, shard_size: int = 256,
+             list_only: bool = False) -> int:
+    """Rigged assets of registry packages (0 A.D., SuperTuxKart, ...) as shards split by package,
+    with manifest.json (package, version, file, sha256, licence, category, joints, why dropped)."""
+    from data_tools.real import PACKAGES, package_named, run_packages
+
+    if list_only:
+        for entry in PACKAGES:
+            print(f"{entry.name:20} {entry.registry:5} {entry.split:6} {entry.licence}")
+        return 0
+    try:
+        chosen = [package_named(name) for name in package] if package else PACKAGES
+    except KeyError as error:
+        print(error.args[0], file=sys.stderr)
+        return 2
+    manifest = run_packages(out, cache, chosen, shard_size=shard_size)
+    kept = sum(entry["status"] == "kept" for entry in manifest["assets"])
+    found = len(manifest["assets"])
+    print(f"kept {kept} of {found} files {manifest['splits']}; manifest: {out / 'manifest.json'}")
+    return 0 if kept or not manifest["assets"] else 1
 
 
 def stats(shards: str, out: Path) -> int:
@@ -56,6 +78,15 @@ def build_parser() -> argparse.ArgumentParser:
     command.add_argument("--out", type=Path, required=True)
     command.add_argument("--shard-size", dest="shard_size", type=int, default=256)
     command.set_defaults(run=convert)
+
+    command = commands.add_parser("packages", help=packages.__doc__)
+    command.add_argument("--out", type=Path, default=Path("data/real"))
+    command.add_argument("--cache", type=Path, default=Path.home() / ".cache" / "rig_lightning" / "packages",
+                         help="downloads and unpacked packages, reused by later runs")
+    command.add_argument("--package", action="append", metavar="NAME", help="only this package (repeatable)")
+    command.add_argument("--shard-size", dest="shard_size", type=int, default=256)
+    command.add_argument("--list", dest="list_only", action="store_true", help="list the catalogue and exit")
+    command.set_defaults(run=packages)
 
     command = commands.add_parser("stats", help=stats.__doc__)
     command.add_argument("shards", metavar="SHARDS", help="a WebDataset URL: path, brace pattern or pipe:")

@@ -13,13 +13,16 @@ Layout (little-endian), as the game's loader reads it:
   (float16); then the indices (u16, or u8 when the buffer has at most 255 vertices);
 - skinned meshes end with: u8 armature count, u16 bind frame, per armature: u16 joints used for
   skinning, u16 joints in all, names (u8 length + bytes), a location/rotation/scale per joint (10
-  floats), i16 parents, and u16 frame count with frames (u16 frame + 10 floats per joint).
+  floats: its inverse bind matrix), i16 parents, and u16 frame count with frames (u16 frame and a
+  local location/rotation/scale per joint).
 
-A joint's location/rotation/scale is its inverse bind matrix (the skinning matrix is the posed
-joint's world matrix times it), so vertices are stored in the bind pose and a joint's bind
-position is the translation of that matrix's inverse. Vertex joint indices count the used joints
-of all armatures in order. A vertex whose first index is -1 or first weight 0 is not skinned
-(the engine leaves it in place); such vertices are left out (`skinned.drop_unskinned`).
+The vertices are stored posed as in the bind frame (the engine's legacy path takes them back to
+the bind space through the inverse of that pose), so the joints are read in the same pose: each
+joint's world position at the bind frame, from the frames' local transforms (interpolated
+between the frames around it, location and scale linearly, rotation by slerp, as the engine does)
+composed along its parents. Vertex joint indices count the used joints of all armatures in
+order. A vertex whose first index is -1 or first weight 0 is not skinned (the engine leaves it in
+place); such vertices are left out (`skinned.drop_unskinned`).
 """
 
 from __future__ import annotations
@@ -56,7 +59,7 @@ def read_spm(path: str | Path, *, renormalize_tolerance: float = 0.0) -> RiggedM
     read.take("<f4", 6)  # bounding box
     materials = [(read.text(), read.text()) for _ in range(read.one("<u2"))]
     vertices, faces, joint_ids, joint_weights = _buffers(read, flags, materials)
-    names, parents, inverse_binds, used = _armatures(read)
+    names, parents, positions, used = _armatures(read)
     if read.offset != len(read.data):
         raise RigFileError(path, None, f"{len(read.data) - read.offset} bytes left after the armatures")
 
@@ -78,12 +81,7 @@ def read_spm(path: str | Path, *, renormalize_tolerance: float = 0.0) -> RiggedM
     notes: list[str] = []
     vertices, faces, weights = drop_unskinned(path, vertices, faces, weights, notes)
     weights = settle_weight_sums(weights, path, renormalize_tolerance, notes)
-    inverse_binds = np.concatenate(inverse_binds)
-    singular = np.flatnonzero(np.abs(np.linalg.det(inverse_binds)) < 1e-12)
-    if len(singular):
-        joint = all_names[singular[0]]
-        raise RigFileError(path, None, f"joint {joint!r} has a singular bind matrix (scale 0)")
-    joints = np.linalg.inv(inverse_binds)[:, :3, 3]
+    joints = np.concatenate(positions)
     rig = skinned_rig(path, joints, all_parents, all_names, weights, notes)
     return RiggedMesh(vertices, faces, rig, notes)
 
@@ -126,33 +124,79 @@ def _buffers(read: BinaryReader, flags: int, materials: list[tuple[str, str]]):
 
 
 def _armatures(read: BinaryReader):
-    """Per armature: joint names, parents, inverse bind matrices (K, 4, 4) and used-joint count."""
+    """Per armature: joint names, parents, world positions at the bind frame (K, 3), used-joint count."""
     count = read.one("u1")
     if count == 0:
         raise RigFileError(read.path, None, "a skinned SPM without armature")
-    read.one("<u2")  # bind frame: the pose shown in game, not the bind pose
-    names, parents, inverse_binds, used = [], [], [], []
+    bind_frame = read.one("<u2")
+    names, parents, positions, used = [], [], [], []
     for _ in range(count):
         num_used, num_joints = (int(x) for x in read.take("<u2", 2))
         if not 0 < num_used <= num_joints:
             raise RigFileError(read.path, None, f"an armature uses {num_used} of its {num_joints} joints")
         names.append([read.text() for _ in range(num_joints)])
-        inverse_binds.append(_matrices(read.take("<f4", 10 * num_joints).reshape(-1, 10)))
+        read.take("<f4", 10 * num_joints)  # inverse bind matrices: the pose the stored vertices are not in
         parent = read.take("<i2", num_joints).astype(np.int64)
         if ((parent < -1) | (parent >= num_joints)).any():
             raise RigFileError(read.path, None, "an armature has a parent index outside its joints")
+        frames = []
+        for _ in range(read.one("<u2")):
+            frame = read.one("<u2")
+            frames.append((frame, read.take("<f4", 10 * num_joints).reshape(-1, 10).astype(np.float64)))
+        if not frames:
+            raise RigFileError(read.path, None, "an armature without frames, so without the pose of its mesh")
+        positions.append(_world(read.path, _pose_at(frames, bind_frame), parent)[:, :3, 3])
         parents.append(parent)
         used.append(num_used)
-        for _ in range(read.one("<u2")):  # animation frames, not needed
-            read.take("u1", 2 + 40 * num_joints)
-    return names, parents, inverse_binds, used
+    return names, parents, positions, used
+
+
+def _pose_at(frames: list[tuple[int, np.ndarray]], frame: int) -> np.ndarray:
+    """Local transforms (K, 10) at `frame`: the nearest end frame outside the animation, else
+    interpolated between the frames around it."""
+    if frame <= frames[0][0]:
+        return frames[0][1]
+    if frame >= frames[-1][0]:
+        return frames[-1][1]
+    after = next(k for k, (index, _) in enumerate(frames) if index > frame)
+    (start, a), (end, b) = frames[after - 1], frames[after]
+    t = (frame - start) / (end - start)
+    qa, qb = _unit(a[:, 3:7]), _unit(b[:, 3:7])
+    qb = np.where((qa * qb).sum(1, keepdims=True) < 0, -qb, qb)  # the short way round
+    angle = np.arccos(np.clip((qa * qb).sum(1, keepdims=True), -1, 1))
+    sin = np.sin(angle)
+    safe = np.where(sin > 1e-6, sin, 1)
+    slerp = (np.sin((1 - t) * angle) * qa + np.sin(t * angle) * qb) / safe
+    q = np.where(sin > 1e-6, slerp, (1 - t) * qa + t * qb)
+    return np.concatenate([(1 - t) * a[:, :3] + t * b[:, :3], q, (1 - t) * a[:, 7:] + t * b[:, 7:]], axis=1)
+
+
+def _world(path, local: np.ndarray, parents: np.ndarray) -> np.ndarray:
+    """World matrices (K, 4, 4) of local transforms composed along the parents."""
+    matrices = _matrices(local)
+    world = np.full_like(matrices, np.nan)
+    for joint in range(len(parents)):
+        chain, node = [], joint
+        while node >= 0 and np.isnan(world[node, 0, 0]):
+            chain.append(node)
+            node = int(parents[node])
+            if len(chain) > len(parents):
+                raise RigFileError(path, None, f"joint {joint}'s parents form a cycle")
+        above = np.eye(4) if node < 0 else world[node]
+        for node in reversed(chain):
+            above = world[node] = above @ matrices[node]
+    return world
+
+
+def _unit(quaternions: np.ndarray) -> np.ndarray:
+    norm = np.linalg.norm(quaternions, axis=1, keepdims=True)
+    return np.where(norm > 0, quaternions / np.where(norm > 0, norm, 1), [0, 0, 0, 1])
 
 
 def _matrices(lrs: np.ndarray) -> np.ndarray:
     """4x4 matrices translation * rotation * scale from rows (location 3, quaternion x y z w, scale 3)."""
-    location, quaternion, scale = lrs[:, :3], lrs[:, 3:7], lrs[:, 7:]
-    norm = np.linalg.norm(quaternion, axis=1, keepdims=True)
-    x, y, z, w = (quaternion / np.where(norm > 0, norm, 1)).T
+    location, scale = lrs[:, :3], lrs[:, 7:]
+    x, y, z, w = _unit(lrs[:, 3:7]).T
     rotation = np.stack(
         [
             np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], -1),

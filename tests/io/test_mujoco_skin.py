@@ -25,10 +25,12 @@ FACES = [(0, 1, 2), (0, 1, 3), (0, 2, 3), (1, 2, 3)]
 def skn_bytes(bones) -> bytes:
     """`bones`: (name, bind position, [(vertex, weight), ...])."""
     data = struct.pack("<4i", len(VERTICES), 0, len(FACES), len(bones))
-    data += b"".join(struct.pack("<3f", *v) for v in VERTICES) + b"".join(struct.pack("<3i", *f) for f in FACES)
+    data += b"".join(struct.pack("<3f", *v) for v in VERTICES)
+    data += b"".join(struct.pack("<3i", *f) for f in FACES)
     for name, position, skin in bones:
         data += name.encode().ljust(40, b"\0") + struct.pack("<3f4f", *position, 1, 0, 0, 0)
-        data += struct.pack(f"<i{len(skin)}i{len(skin)}f", len(skin), *[v for v, _ in skin], *[w for _, w in skin])
+        ids, weights = [v for v, _ in skin], [w for _, w in skin]
+        data += struct.pack(f"<i{len(skin)}i{len(skin)}f", len(skin), *ids, *weights)
     return data
 
 
