@@ -13,22 +13,25 @@
     python benchmarks/learning_curve.py table results/curves/small.csv [--every-row 2]
 
 `run` builds the trainer exactly as `rig-lightning fit` does (everything after `--` is passed to
-LightningCLI), then trains until `--minutes` of training time have passed; validation runs every
-`--every` steps and its time is not counted. Validation is the trainer's own: teacher-forced
-losses on every validation shape, and real generation (not teacher forcing) scored with the
-metrics on `generation_shapes` shapes (set it to the size of the validation set to score all of
-them). `--steps N` stops after N steps instead if that comes first; the learning rate stays at
-its peak after warmup unless `--anneal` decays it over those N steps (the recipe's cosine).
-Every validation appends a row to the CSV: minutes of training, samples seen, step, the
-learning rate, and every logged value (val/cd_j2j, val/iou, val/joint_count_error,
-val/connectivity_accuracy, val/skin_avg_l1, val/random_cd_j2j, the loss terms, the last train
-losses).
+LightningCLI), then trains until the first validation after `--minutes` of training time (so
+the run's last checkpoint holds all of it); validation runs every `--every` steps and its time
+is not counted. `--resume CKPT` goes on from a checkpoint of the run, appending to the same
+CSV. Validation is the trainer's own: teacher-forced losses on every validation shape, and real
+generation (not teacher forcing) scored with the metrics on `generation_shapes` shapes (set it
+to the size of the validation set to score all of them). `--steps N` stops after N steps
+instead if that comes first; the learning rate stays at its peak after warmup unless
+`--anneal` decays it over those N steps (the recipe's cosine). Every validation appends a row
+to the CSV: minutes of training, samples seen, step, the learning rate, the stretch (0, then
+one more per resume), how busy the machine was (load, cpu_per_second), and every logged value
+(val/cd_j2j, val/iou, val/joint_count_error, val/connectivity_accuracy, val/skin_avg_l1,
+val/random_cd_j2j, the loss terms, the last train losses).
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import os
 import sys
 import time
 from pathlib import Path
@@ -48,25 +51,35 @@ PLOTTED = ("val/cd_j2j", "val/iou", "val/joint_count_error", "val/connectivity_a
 
 
 class TrainingClock(L.Callback):
-    """Counts training time (wall time minus validation), stops the fit after `minutes` (or
-    after `steps`, if given) and writes one CSV row per validation."""
+    """Counts training time (wall time minus validation), stops the fit at the first validation
+    after `minutes` (or after `steps`, if given) and writes one CSV row per validation.
 
-    def __init__(self, minutes: float, steps: int | None, out: Path):
+    A resumed curve passes the rows written so far: its clock goes on from their last minutes
+    (so `minutes` is the whole curve's budget) and its rows carry the next `stretch` number.
+    Every row also records how busy the machine was: the 1-minute load average and the CPU
+    seconds the training process used since the last row, per wall second of training
+    (about 2 on two idle cores; less when other work shares them)."""
+
+    def __init__(self, minutes: float, steps: int | None, out: Path, rows: list[dict] | None = None):
         self.budget = minutes * 60
         self.steps = steps
         self.out = out
-        self.rows: list[dict] = []
+        self.rows: list[dict] = list(rows or [])
+        self.offset = self.rows[-1]["minutes"] * 60 if self.rows else 0.0
+        self.stretch = int(self.rows[-1].get("stretch", 0)) + 1 if self.rows else 0
         self.started = self.paused = 0.0
         self.paused_total = 0.0
+        self.cpu_mark = self.wall_mark = 0.0
 
     def training_seconds(self) -> float:
-        return time.perf_counter() - self.started - self.paused_total
+        return self.offset + time.perf_counter() - self.started - self.paused_total
 
     def on_train_start(self, trainer, pl_module) -> None:
         self.started = time.perf_counter()
+        self.cpu_mark, self.wall_mark = time.process_time(), self.training_seconds()
 
     def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx) -> None:
-        if self.training_seconds() >= self.budget or trainer.global_step == self.steps:
+        if trainer.global_step == self.steps:
             trainer.should_stop = True
 
     def on_validation_start(self, trainer, pl_module) -> None:
@@ -77,11 +90,18 @@ class TrainingClock(L.Callback):
         if trainer.sanity_checking:
             return
         batch_size = trainer.datamodule.batch_size * trainer.world_size
-        row = {"minutes": self.training_seconds() / 60, "samples": trainer.global_step * batch_size,
-               "step": trainer.global_step, "lr": trainer.optimizers[0].param_groups[0]["lr"]}
+        seconds, cpu = self.training_seconds(), time.process_time()
+        row = {"minutes": seconds / 60, "samples": trainer.global_step * batch_size,
+               "step": trainer.global_step, "lr": trainer.optimizers[0].param_groups[0]["lr"],
+               "stretch": self.stretch, "load": os.getloadavg()[0],
+               "cpu_per_second": (cpu - self.cpu_mark) / max(seconds - self.wall_mark, 1e-9)}
+        self.cpu_mark, self.wall_mark = cpu, seconds
         row.update({k: float(v) for k, v in sorted(trainer.callback_metrics.items())})
         self.rows.append(row)
         write_curve(self.rows, self.out)
+        # the budget ends a run at a validation, just after its checkpoints: a resume loses nothing
+        if seconds >= self.budget:
+            trainer.should_stop = True
 
 
 def write_curve(rows: list[dict], out: Path) -> None:
@@ -98,10 +118,12 @@ def write_curve(rows: list[dict], out: Path) -> None:
 
 
 def run(out: Path, minutes: float, every: int, cli_args: list[str], steps: int | None = None,
-        keep: Path | None = None, anneal: bool = False) -> None:
+        keep: Path | None = None, anneal: bool = False, resume: Path | None = None) -> None:
+    """Train until `minutes` of training time; with `resume` (a checkpoint of this curve's run),
+    go on from it, appending to the CSV `out` (whose last row gives the minutes so far)."""
     if anneal and steps is None:
         raise ValueError("anneal decays the learning rate over `steps`: give them")
-    clock = TrainingClock(minutes, steps, out)
+    clock = TrainingClock(minutes, steps, out, read_curve(out) if resume is not None else None)
     # without a step limit the schedule's length is Lightning's 1,000-epoch default: the rate
     # stays at its peak after warmup; with anneal the recipe's cosine ends at the last step
     max_steps = steps if anneal else -1
@@ -111,7 +133,7 @@ def run(out: Path, minutes: float, every: int, cli_args: list[str], steps: int |
     cli.trainer.callbacks.append(clock)
     if keep is not None:  # one checkpoint per validation, for `rescore`
         cli.trainer.callbacks.append(ModelCheckpoint(dirpath=keep, filename="{step}", save_top_k=-1))
-    cli.trainer.fit(cli.model, datamodule=cli.datamodule)
+    cli.trainer.fit(cli.model, datamodule=cli.datamodule, ckpt_path=resume)
 
 
 def rescore(kept: Path, curve: Path, out: Path, cli_args: list[str]) -> None:
@@ -217,6 +239,9 @@ def main(argv: list[str] | None = None) -> None:
                             help="decay the learning rate over --steps (the recipe's cosine) "
                                  "instead of keeping its peak to the end")
     run_parser.add_argument("--every", type=int, default=100, help="validate every N steps")
+    run_parser.add_argument("--resume", type=Path, metavar="CKPT",
+                            help="go on from this checkpoint of the run, appending to --out "
+                                 "(--minutes is then the whole curve's budget)")
     run_parser.add_argument("--keep-checkpoints", type=Path, metavar="DIR",
                             help="save a checkpoint at every validation (step=N.ckpt) for rescore")
     rescore_parser = commands.add_parser("rescore", help="validate a run's kept checkpoints again")
@@ -233,7 +258,8 @@ def main(argv: list[str] | None = None) -> None:
                               help="also print the mean CD-J2J and IoU of the last K rows against the K before")
     args = parser.parse_args(argv)
     if args.command == "run":
-        run(args.out, args.minutes, args.every, cli_args, args.steps, args.keep_checkpoints, args.anneal)
+        run(args.out, args.minutes, args.every, cli_args, args.steps, args.keep_checkpoints, args.anneal,
+            args.resume)
     elif args.command == "rescore":
         rescore(args.kept, args.curve, args.out, cli_args)
     elif args.command == "plot":

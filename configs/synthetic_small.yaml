@@ -54,3 +54,4 @@ trainer:
     - class_path: lightning.pytorch.callbacks.EMAWeightAveraging
       init_args:
         decay: 0.995
+        use_buffers: false  # the network's buffers are constants (the diffusion schedule): copied, not averaged

@@ -45,6 +45,9 @@ def test_experiment_parses_with_its_preset_and_precision(experiment, synthetic_s
     assert trainer["precision"] == PRECISION_OF_ACCELERATOR[trainer["accelerator"]]
     callbacks = {callback["class_path"].rsplit(".", 1)[1] for callback in trainer["callbacks"]}
     assert {"ModelCheckpoint", "EMAWeightAveraging", "PrintValidationMetrics"} <= callbacks
+    # averaging would round the diffusion schedule's constants (and its int64 timesteps): copy them
+    (ema,) = [c for c in trainer["callbacks"] if c["class_path"].endswith("EMAWeightAveraging")]
+    assert ema["init_args"]["use_buffers"] is False
 
 
 def test_paper_recipe_runs_eight_gpus_per_node():

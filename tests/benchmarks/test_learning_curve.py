@@ -42,6 +42,20 @@ def test_the_rate_stays_at_its_peak_unless_annealed_over_the_steps(tmp_path, tin
     assert last == pytest.approx(after_warmup * (0.1 if anneal else 1.0))
 
 
+def test_a_resumed_curve_goes_on_from_its_checkpoint_and_appends_its_rows(tmp_path, tiny_fit_args):
+    args = tiny_fit_args(tmp_path / "run", 1)
+    curve = tmp_path / "curve.csv"
+    learning_curve.run(curve, minutes=10, every=2, cli_args=args, steps=2)
+    last = tmp_path / "run" / "checkpoints" / "last.ckpt"
+    assert last.is_file()
+    learning_curve.run(curve, minutes=10, every=2, cli_args=args, steps=4, resume=last)
+    rows = learning_curve.read_curve(curve)
+    assert [r["step"] for r in rows] == [2, 4]  # the resumed run starts at the checkpoint's step
+    assert [r["stretch"] for r in rows] == [0, 1]
+    assert rows[1]["minutes"] > rows[0]["minutes"]  # its clock goes on from the first stretch's
+    assert all(r["load"] >= 0 and r["cpu_per_second"] > 0 for r in rows)
+
+
 def test_anneal_needs_the_steps_to_decay_over(tmp_path, tiny_fit_args):
     with pytest.raises(ValueError, match="steps"):
         learning_curve.run(tmp_path / "c.csv", minutes=1, every=2, cli_args=[], anneal=True)
