@@ -16,6 +16,7 @@ from __future__ import annotations
 import hashlib
 import io
 import json
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -136,8 +137,10 @@ def split_of(key: str, fractions: tuple[float, float, float] = (0.9, 0.05, 0.05)
 class DatasetWriter:
     """Writes assets into `DIR/{split}-{shard:06d}.tar` shards and `DIR/index.json`.
 
-    The index lists, per split, the shard files and the sample count, so loaders know how many
-    samples a validation pass has. Use as a context manager.
+    The index lists, per split, the shard files this writer wrote and the sample count, so
+    loaders know how many samples a validation pass has. Shards of an earlier, larger run left
+    in the folder are not listed (loaders read the index), and `close` warns about them. Use as
+    a context manager.
     """
 
     def __init__(self, out_dir: str | Path, shard_size: int = 256, fractions=(0.9, 0.05, 0.05)):
@@ -150,6 +153,7 @@ class DatasetWriter:
         self.fractions = fractions
         self._writers: dict = {}
         self.counts = {split: 0 for split in SPLITS}
+        self.written: dict[str, list[str]] = {split: [] for split in SPLITS}  # shard names, in order
 
     def write(self, asset: Asset, split: str | None = None) -> str:
         """Write one asset; its split follows from its key unless given. Returns the split."""
@@ -157,7 +161,11 @@ class DatasetWriter:
         if split not in self._writers:
             pattern = str(self.out_dir / f"{split}-%06d.tar")
             self._writers[split] = self._wds.ShardWriter(pattern, maxcount=self.shard_size, verbose=0)
-        self._writers[split].write(encode_sample(asset))
+        writer = self._writers[split]
+        writer.write(encode_sample(asset))
+        name = Path(writer.fname).name  # the shard this sample went to
+        if not self.written[split] or self.written[split][-1] != name:
+            self.written[split].append(name)
         self.counts[split] += 1
         return split
 
@@ -167,13 +175,17 @@ class DatasetWriter:
         index = {
             "schema_version": SCHEMA_VERSION,
             "splits": {
-                split: {
-                    "num_samples": self.counts[split],
-                    "shards": sorted(p.name for p in self.out_dir.glob(f"{split}-*.tar")),
-                }
+                split: {"num_samples": self.counts[split], "shards": self.written[split]}
                 for split in SPLITS
             },
         }
+        listed = {name for names in self.written.values() for name in names}
+        stale = sorted(p.name for split in SPLITS for p in self.out_dir.glob(f"{split}-*.tar")
+                       if p.name not in listed)
+        if stale:
+            warnings.warn(f"{self.out_dir}: {len(stale)} shard(s) from an earlier run are not in index.json "
+                          f"and will not be read ({', '.join(stale[:3])}{', ...' if len(stale) > 3 else ''})",
+                          stacklevel=2)
         (self.out_dir / "index.json").write_text(json.dumps(index, indent=2))
         return index
 

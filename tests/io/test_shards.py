@@ -67,3 +67,17 @@ def test_writer_shards_and_index(tmp_path):
     urls = [str(tmp_path / name) for name in index["splits"]["train"]["shards"]]
     keys = [decode_sample(s).key for s in wds.WebDataset(urls, shardshuffle=False)]
     assert keys == [f"a{i}" for i in range(7)]
+
+
+def test_a_smaller_run_into_a_used_folder_lists_only_its_own_shards_and_warns(tmp_path):
+    with DatasetWriter(tmp_path, shard_size=2) as writer:
+        for i in range(7):
+            writer.write(make_asset(f"old{i}", seed=i), split="train")  # train-000000..000003
+    with pytest.warns(UserWarning, match=r"2 shard\(s\) from an earlier run.*train-000002.tar"):
+        with DatasetWriter(tmp_path, shard_size=2) as writer:
+            for i in range(3):
+                writer.write(make_asset(f"new{i}", seed=i), split="train")  # train-000000..000001
+    index = json.loads((tmp_path / "index.json").read_text())
+    assert index["splits"]["train"] == {"num_samples": 3, "shards": ["train-000000.tar", "train-000001.tar"]}
+    urls = [str(tmp_path / name) for name in index["splits"]["train"]["shards"]]
+    assert [decode_sample(s).key for s in wds.WebDataset(urls, shardshuffle=False)] == ["new0", "new1", "new2"]
