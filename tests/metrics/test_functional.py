@@ -71,6 +71,13 @@ def test_translated_skeleton():
     assert F.joint_matching(shifted, T_JOINTS, np.full(4, 0.005)) == none
 
 
+def test_missing_feature_sizes_are_an_error_not_a_silent_miss():
+    # a shard without feature sizes gives NaN tolerances, against which every distance is "not <"
+    tolerance = np.array([0.05, np.nan, 0.05, 0.05])
+    with pytest.raises(ValueError, match="feature sizes"):
+        F.joint_matching(T_JOINTS, T_JOINTS, tolerance)
+
+
 def test_one_missing_joint():
     # The arm joint (0.1, 0.1, 0) is missing; its nearest predicted joint / bone point is 0.1 away.
     scores = all_skeleton_scores(T_JOINTS[:3], T_PARENTS[:3])
