@@ -4,8 +4,8 @@
 - `export`, `rig`, `evaluate`: typed functions (`export.export`, `rigging.rig`,
   `evaluate.evaluate`) whose signatures are their configs. Their command lines are built from
   the signature: a parameter `max_joints: int = 64` is `--max-joints N`, a `bool` is a flag, a
-  `list[str]` without default is positional (one or more), and the help text comes from the
-  docstring's `Args:` section.
+  `list[str]` without default is positional (one or more), a `Literal` offers its words, and
+  the help text comes from the docstring's `Args:` section.
 
 A bad input or setting ends the command with one line on stderr naming it (exit code 2).
 """
@@ -70,6 +70,9 @@ def build_parser(name: str, function) -> argparse.ArgumentParser:
         elif annotation is bool:
             parser.add_argument(f"--{param.name.replace('_', '-')}", dest=param.name,
                                 action=argparse.BooleanOptionalAction, default=param.default, help=help_text)
+        elif typing.get_origin(annotation) is typing.Literal:  # a fixed set of words
+            parser.add_argument(f"--{param.name.replace('_', '-')}", dest=param.name, default=param.default,
+                                choices=typing.get_args(annotation), help=f"{help_text} (default: {param.default})")
         else:
             shown = "" if param.default is None else f" (default: {param.default})"
             parser.add_argument(f"--{param.name.replace('_', '-')}", dest=param.name, default=param.default,

@@ -15,7 +15,8 @@ For each input mesh:
    longer grows with the vertex count (`skin_points` 0: every vertex a query, in chunks of
    `SKIN_CHUNK` so memory stays bounded for meshes of millions of faces). Each vertex keeps its
    4 largest weights, renormalised (what glTF's JOINTS_0/WEIGHTS_0 hold);
-4. write `<name>.glb` (the input mesh in its own units and placement, with an armature and skin),
+4. write `<name>.glb` (the input mesh in its own units and placement, with an armature and skin)
+   and/or `<name>.fbx` (that GLB through Blender, `io.blender.write_fbx`; `format`),
    `<name>_rig.txt` (RigNet rig_info, vertex ids in the input's vertex order) and `<name>.png`
    (a preview), and record the input in `summary.json`.
 
@@ -23,17 +24,20 @@ A broken input is recorded with its error in `summary.json` (and printed) and th
 """
 from __future__ import annotations
 
+import importlib.util
 import json
 import sys
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 import torch
 
 from rig_lightning.data.sampling import face_areas_normals, sample_surface
 from rig_lightning.export import ModelError, load_model, resolve_model_path
+from rig_lightning.io import blender
 from rig_lightning.io.gltf import unique_names
 from rig_lightning.io.gltf_writer import top_influences, write_gltf
 from rig_lightning.io.mesh import RigFileError, load_mesh
@@ -48,6 +52,7 @@ INFLUENCES = 4  # weights kept per vertex (glTF's JOINTS_0/WEIGHTS_0)
 NEIGHBOURS = 4  # surface samples blended per vertex with --skin-points
 PREVIEW_VERTICES = 4000  # vertices drawn in the preview (evenly strided)
 SUMMARY_FILE = "summary.json"
+FORMATS = {"glb": ("glb",), "fbx": ("fbx",), "all": ("glb", "fbx")}  # --format -> rigged files written
 
 
 @dataclass
@@ -161,10 +166,18 @@ def skin_mesh(model: RigAnything, points: np.ndarray, normals: np.ndarray, skele
 
 
 def write_outputs(out: Path, name: str, vertices: np.ndarray, faces: np.ndarray, rig: Rig,
-                  normals: np.ndarray) -> dict[str, str]:
-    """Write `<name>.glb`, `<name>_rig.txt` and `<name>.png` into `out`; returns their paths."""
-    paths = {"glb": out / f"{name}.glb", "rig_txt": out / f"{name}_rig.txt", "png": out / f"{name}.png"}
-    write_gltf(paths["glb"], vertices, faces, rig, normals=normals)
+                  normals: np.ndarray, formats: tuple[str, ...] = ("glb",),
+                  fbx_preset: str = "blender") -> dict[str, str]:
+    """Write `<name>.glb` and/or `<name>.fbx` (`formats`), `<name>_rig.txt` and `<name>.png` into
+    `out`; returns their paths."""
+    paths = {kind: out / f"{name}.{kind}" for kind in formats}
+    paths |= {"rig_txt": out / f"{name}_rig.txt", "png": out / f"{name}.png"}
+    glb = out / f"{name}.glb"  # the FBX is made from it
+    write_gltf(glb, vertices, faces, rig, normals=normals)
+    if "fbx" in formats:
+        blender.write_fbx(glb, paths["fbx"], fbx_preset)
+        if "glb" not in formats:
+            glb.unlink()
     write_rig_info(paths["rig_txt"], rig)
     shown = vertices[:: max(1, len(vertices) // PREVIEW_VERTICES)]
     figure = skeleton_figure([shown], [{"predicted": (rig.joints, rig.parents)}],
@@ -173,7 +186,8 @@ def write_outputs(out: Path, name: str, vertices: np.ndarray, faces: np.ndarray,
     return {kind: str(path) for kind, path in paths.items()}
 
 
-def rig_file(model: RigAnything, path: Path, out: Path, name: str, options: RigOptions) -> dict:
+def rig_file(model: RigAnything, path: Path, out: Path, name: str, options: RigOptions,
+             formats: tuple[str, ...] = ("glb",), fbx_preset: str = "blender") -> dict:
     """Rig one mesh file and write its outputs; returns its `summary.json` entry (joints,
     vertices, faces, score, seconds per stage, outputs). Raises on bad input."""
     clock = _Clock()
@@ -187,7 +201,7 @@ def rig_file(model: RigAnything, path: Path, out: Path, name: str, options: RigO
     clock.lap("skin")
     joints = frame.from_unit(skeleton.joints.numpy())
     rig = Rig(joints, skeleton.parents.numpy(), weights=weights)
-    outputs = write_outputs(out, name, vertices, faces, rig, normal)
+    outputs = write_outputs(out, name, vertices, faces, rig, normal, formats, fbx_preset)
     clock.lap("write")
     return {
         "joints": rig.num_joints, "vertices": len(vertices), "faces": len(faces),
@@ -253,9 +267,10 @@ def describe_error(path: Path, error: Exception) -> str:
 
 def rig(inputs: list[str], out: Path, model: str | None = None, samples: int = 4, seed: int = 0,
         temperature: float = 1.0, max_joints: int = 64, min_joints: int = 0,
-        points: int | None = None, skin_points: int = 2048) -> int:
-    """Rig meshes: for each INPUT write OUT/<name>.glb, OUT/<name>_rig.txt, OUT/<name>.png, and
-    one OUT/summary.json for the run.
+        points: int | None = None, skin_points: int = 2048, format: Literal["glb", "fbx", "all"] = "glb",
+        fbx_preset: Literal["blender", "unity", "unreal"] = "blender") -> int:
+    """Rig meshes: for each INPUT write OUT/<name>.glb (and/or .fbx), OUT/<name>_rig.txt,
+    OUT/<name>.png, and one OUT/summary.json for the run.
 
     Args:
         inputs: mesh files (.obj .glb .gltf .ply .stl .off) or folders of them (searched recursively).
@@ -273,6 +288,8 @@ def rig(inputs: list[str], out: Path, model: str | None = None, samples: int = 4
             surface samples, and each vertex blends its 4 nearest samples (the time no longer
             grows with the vertex count); smaller meshes, and every mesh with 0, have each
             vertex queried.
+        format: the rigged files written: glb, fbx (through Blender: the [blender] extra), or all.
+        fbx_preset: the FBX export options: blender, unity or unreal (docs/downstream.md).
 
     Returns the exit code: 0 when at least one mesh was rigged, 1 when none was.
     """
@@ -281,6 +298,11 @@ def rig(inputs: list[str], out: Path, model: str | None = None, samples: int = 4
     options = RigOptions(samples, seed, temperature, max_joints, min_joints, points, skin_points)
     if samples < 1 or (points is not None and points < 1) or skin_points < 0:
         raise ModelError("--samples and --points must be at least 1, --skin-points at least 0")
+    if format not in FORMATS or fbx_preset not in blender.FBX_PRESETS:
+        raise ModelError(f"--format is one of {', '.join(FORMATS)}, --fbx-preset one of {', '.join(blender.FBX_PRESETS)}")
+    formats = FORMATS[format]
+    if "fbx" in formats and importlib.util.find_spec("bpy") is None:
+        raise ModelError(f"--format {format} writes FBX through Blender, which needs bpy: {blender.INSTALL}")
     model_path = resolve_model_path(model)
     network = load_model(model_path)
     limit = network.config.max_joints
@@ -295,13 +317,14 @@ def rig(inputs: list[str], out: Path, model: str | None = None, samples: int = 4
         for path, name in tqdm(list(zip(paths, output_names(paths))), desc="rig", unit="mesh", file=sys.stderr):
             entry = {"input": str(path), "name": name}
             try:
-                entry |= rig_file(network, path, out, name, options)
+                entry |= rig_file(network, path, out, name, options, formats, fbx_preset)
             except Exception as error:  # noqa: BLE001 - a bad input is recorded, the run goes on
                 entry["error"] = describe_error(path, error)
                 tqdm.write(f"rig-lightning rig: {entry['error']}", file=sys.stderr)
             entries.append(entry)
     rigged = sum("error" not in e for e in entries)
-    summary = {"model": str(model_path), "settings": asdict(options), "rigged": rigged,
+    settings = asdict(options) | {"format": format, "fbx_preset": fbx_preset}
+    summary = {"model": str(model_path), "settings": settings, "rigged": rigged,
                "failed": len(entries) - rigged, "inputs": entries}
     (out / SUMMARY_FILE).write_text(json.dumps(summary, indent=2) + "\n")
     if not paths:

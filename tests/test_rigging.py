@@ -222,25 +222,25 @@ def test_a_mesh_of_many_vertices_is_skinned_in_chunks(tiny_model_dir, tmp_path):
     assert written.rig.weights.shape[0] == n * n
 
 
-def test_blender_imports_the_rigged_glb(tiny_model_dir, tmp_path):
-    bpy = pytest.importorskip("bpy")
-    path = capsule(tmp_path / "capsule.obj")
-    assert main(rig_args(tiny_model_dir, tmp_path / "out", path, joints=4)) == 0
-    bpy.ops.wm.read_factory_settings(use_empty=True)
-    bpy.ops.import_scene.gltf(filepath=str(tmp_path / "out" / "capsule.glb"))
-    (armature,) = [o for o in bpy.data.objects if o.type == "ARMATURE"]
-    (mesh,) = [o for o in bpy.data.objects if o.type == "MESH"]
-    assert len(armature.data.bones) == 4
-    sums = np.zeros(len(mesh.data.vertices))
-    for i, vertex in enumerate(mesh.data.vertices):
-        sums[i] = sum(group.weight for group in vertex.groups)
-    np.testing.assert_allclose(sums, 1.0, atol=1e-4)
+def y_up_to_z_up(points):
+    """glTF's and the FBX file's Y-up axes in Blender's Z-up scene."""
+    points = np.asarray(points)
+    return np.stack([points[..., 0], -points[..., 2], points[..., 1]], -1)
 
-    # rotate the leaf bone with the most weight: the vertices it weighs move, no other does
+
+def blender_rig(bpy):
+    """The one armature and the one mesh of Blender's scene, and the mesh's weights (V, groups)."""
+    (armature,) = [o for o in bpy.data.objects if o.type == "ARMATURE"]
+    (mesh,) = [o for o in bpy.data.objects if o.type == "MESH" and o.vertex_groups]  # not the bone shapes
     weight = np.zeros((len(mesh.data.vertices), len(mesh.vertex_groups)))
     for i, vertex in enumerate(mesh.data.vertices):
         for group in vertex.groups:
             weight[i, group.group] = group.weight
+    return armature, mesh, weight
+
+
+def assert_a_posed_leaf_moves_its_vertices(bpy, armature, mesh, weight):
+    """Rotate the leaf bone with the most weight: the vertices it weighs move, no other does."""
     leaves = [g.index for g in mesh.vertex_groups if not armature.data.bones[g.name].children]
     leaf = max(leaves, key=lambda k: weight[:, k].sum())
 
@@ -256,3 +256,58 @@ def test_blender_imports_the_rigged_glb(tiny_model_dir, tmp_path):
     moved = np.linalg.norm(world_positions() - rest, axis=1) > 1e-5
     assert moved.any() and not (moved & (weight[:, leaf] == 0)).any()
     assert moved[weight[:, leaf] > 0.05].mean() > 0.9
+
+
+@pytest.mark.blender
+def test_blender_imports_the_rigged_glb(tiny_model_dir, tmp_path):
+    bpy = pytest.importorskip("bpy")
+    path = capsule(tmp_path / "capsule.obj")
+    assert main(rig_args(tiny_model_dir, tmp_path / "out", path, joints=4)) == 0
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    bpy.ops.import_scene.gltf(filepath=str(tmp_path / "out" / "capsule.glb"))
+    armature, mesh, weight = blender_rig(bpy)
+    assert len(armature.data.bones) == 4
+    np.testing.assert_allclose(weight.sum(1), 1.0, atol=1e-4)
+    assert_a_posed_leaf_moves_its_vertices(bpy, armature, mesh, weight)
+
+
+@pytest.mark.blender
+@pytest.mark.parametrize("preset", ["blender", "unity", "unreal"])
+def test_rig_format_fbx_opens_in_blender(tiny_model_dir, tmp_path, preset):
+    """`--format all`: the FBX holds the GLB's rig. Blender finds one armature whose bones are the
+    joints (names, parents, heads where the joints are), one mesh with a vertex group per bone,
+    weights summing to 1, and posing a bone moves part of the mesh."""
+    bpy = pytest.importorskip("bpy")
+    path = capsule(tmp_path / "capsule.obj")
+    args = rig_args(tiny_model_dir, tmp_path / "out", path, joints=5) + ["--format", "all", "--fbx-preset", preset]
+    assert main(args) == 0
+    (entry,) = json.loads((tmp_path / "out" / "summary.json").read_text())["inputs"]
+    assert set(entry["outputs"]) == {"glb", "fbx", "rig_txt", "png"}
+    rig = read_gltf(tmp_path / "out" / "capsule.glb").rig
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    bpy.ops.import_scene.fbx(filepath=entry["outputs"]["fbx"])
+    assert sorted(o.type for o in bpy.data.objects) == ["ARMATURE", "MESH"]  # no bone display shapes
+    armature, mesh, weight = blender_rig(bpy)
+    bones = armature.data.bones
+    assert sorted(b.name for b in bones) == sorted(rig.names)
+    assert {b.name: b.parent.name if b.parent else None for b in bones} == {
+        name: rig.names[p] if p >= 0 else None for name, p in zip(rig.names, rig.parents)
+    }
+    heads = np.array([list(armature.matrix_world @ bones[name].head_local) for name in rig.names])
+    np.testing.assert_allclose(heads, y_up_to_z_up(rig.joints), atol=1e-4 * 30)  # the capsule is 30 units tall
+    assert sorted(g.name for g in mesh.vertex_groups) == sorted(rig.names)
+    np.testing.assert_allclose(weight.sum(1), 1.0, atol=1e-4)
+    assert_a_posed_leaf_moves_its_vertices(bpy, armature, mesh, weight)
+
+
+def test_format_fbx_without_blender_is_one_line(tiny_model_dir, tmp_path, monkeypatch, capsys):
+    import importlib.util
+
+    find_spec = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "bpy" else find_spec(name, *a))
+    path = capsule(tmp_path / "capsule.obj")
+    assert main(rig_args(tiny_model_dir, tmp_path / "out", path) + ["--format", "fbx"]) == 2
+    assert capsys.readouterr().err.strip().splitlines() == [
+        'rig-lightning rig: --format fbx writes FBX through Blender, which needs bpy: '
+        'pip install "rig-lightning[blender]" (bpy, Blender 4.5 as a Python module)'
+    ]
