@@ -27,6 +27,7 @@ from data_tools.convert import Candidate, FilterRules, convert_one
 from rig_lightning.io.shards import DatasetWriter
 
 from .catalogue import PACKAGES, Package
+from .derived import derived_candidate
 from .fetch import PackageError, Staged, stage
 
 
@@ -119,16 +120,25 @@ def _convert(staged: Staged, path: Path, relative: str, rules, seen, taken, writ
     if sha256 in seen:
         return {**entry, "status": "dropped", "reason": f"duplicate of {seen[sha256]} (same bytes)"}
     seen[sha256] = where
+    notes: list[str] = []
     try:
-        asset, report = convert_one(Candidate(path, relative), rules)
+        if package.derive:
+            folder = staged.unpacked / "derived"
+            tolerance = rules.renormalize_tolerance
+            candidate, notes = derived_candidate(package.derive, path, relative, folder, tolerance)
+        else:
+            candidate = Candidate(path, relative)
+        asset, report = convert_one(candidate, rules)
     except Exception as error:  # a bug, not bad input: show it, report it, convert the rest
         traceback.print_exc()
         reason = f"internal error (a bug): {type(error).__name__}: {error}"
         asset, report = None, {"status": "dropped", "reason": reason}
-    entry.update(format=report.get("format"), status=report["status"])
+    entry.update(format=package.derive or report.get("format"), status=report["status"])
     for name in ("num_joints", "num_vertices", "num_faces", "notes", "reason"):
         if name in report:
             entry[name] = report[name]
+    if notes:
+        entry["notes"] = notes + entry.get("notes", [])
     if asset is None:
         print(f"{where}: {entry['reason']}", file=sys.stderr)
         return entry

@@ -51,6 +51,7 @@ class Package:
     archives: tuple[Archive, ...] = ()
     members: tuple[str, ...] = ()  # Debian: only these paths of the .deb are unpacked (tar globs)
     version: str | None = None  # PyPI: the version fetched (Debian serves one version per release)
+    derive: str | None = None  # a `derived.READERS` name: each file is read by it, then as a RigNet pair
 
 
 ZERO_AD_PUBLIC = "usr/share/games/0ad/mods/public/public.zip"
@@ -99,7 +100,7 @@ PACKAGES: tuple[Package, ...] = (
         licence_file="usr/share/doc/openclonk-data/copyright",
         archives=(
             # .material too: the OGRE mesh names its materials, whose files lie beside it
-            Archive("usr/share/games/openclonk/*.oc?", "c4group", suffixes=(".mesh", ".skeleton", ".material")),
+            Archive("usr/share/games/openclonk/*.oc?", "c4group", (), (".mesh", ".skeleton", ".material")),
         ),
         files=("usr/share/games/openclonk/*.oc?.d/**/*.mesh",),
         default_category="articulated",
@@ -141,6 +142,17 @@ PACKAGES: tuple[Package, ...] = (
             (r"thething", "quadruped"),
             (r"huesitos|cube|skeleton|simple_skin", "articulated"),
         ),
+    ),
+    Package(
+        name="anny",
+        registry="pypi",
+        version="0.6.2",
+        split="train",
+        licence="CC0-1.0 (MakeHuman MPFB2 data; the anny code: Apache-2.0)",
+        licence_file="anny/data/mpfb2/LICENSE.md",
+        files=("anny/data/mpfb2/rigs/*/weights.*.json",),
+        derive="mpfb",
+        default_category="humanoid",
     ),
     Package(
         name="dm-control",
