@@ -64,7 +64,7 @@ def main() -> None:
         args.joints = args.joints or 30
     else:
         path = resolve_model_path(None if args.model == "shipped" else args.model)
-        model, described = load_model(path), f"trained model {path}"
+        model, described = load_model(path), f"trained model {args.model}"
     limits = {} if args.joints is None else {"max_joints": args.joints, "min_joints": args.joints}
     options = RigOptions(samples=args.samples, skin_points=args.skin_points, **limits)
     with tempfile.TemporaryDirectory() as folder, torch.inference_mode():

@@ -19,9 +19,10 @@ its share in matmuls, attention and the rest). `--adamw-loop` adds a row per pre
 per-parameter AdamW loop in place of training's fused AdamW (rig_lightning.training.adamw), on
 the same batch and in the same rounds.
 
-Then the skeleton metrics against generation (issue 5): the `small` preset generates 32
-skeletons of exactly 64 joints in one batch; `SkeletonMetrics.update + compute` scores them
-against random GT trees of 64 joints. Prints both times and metrics / generation (must be << 1).
+Then the skeleton metrics against generation: the `small` preset generates 32 skeletons of
+exactly 64 joints in one batch; `SkeletonMetrics.update + compute` scores them against random GT
+trees of 64 joints. Prints both times and metrics / generation (target: well under 1, so that a
+validation's time goes to the model, not to scoring it).
 
 All times are the best of `rounds` round-robin rounds (benchmarks/harness.py).
 """

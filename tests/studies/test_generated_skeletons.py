@@ -1,4 +1,4 @@
-"""benchmarks/generated_skeletons.py: near-duplicate joints, by their relation in the tree."""
+"""studies/generated_skeletons.py: near-duplicate joints, by their relation in the tree."""
 from __future__ import annotations
 
 import importlib.util
@@ -8,7 +8,7 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parents[2]
 
-spec = importlib.util.spec_from_file_location("generated_skeletons", REPO / "benchmarks" / "generated_skeletons.py")
+spec = importlib.util.spec_from_file_location("generated_skeletons", REPO / "studies" / "generated_skeletons.py")
 generated_skeletons = importlib.util.module_from_spec(spec)
 spec.loader.exec_module(generated_skeletons)
 

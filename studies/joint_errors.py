@@ -1,7 +1,7 @@
 """Where do a checkpoint's joints go wrong: in free generation, or already with the true prefix?
 
-    python benchmarks/joint_errors.py NAME=CKPT [NAME=CKPT ...] [--data data/synth2k] [--split val]
-                                      [--shapes 32] [--out results/joint_errors.txt]
+    python studies/joint_errors.py NAME=CKPT [NAME=CKPT ...] [--data data/synth2k] [--split val]
+                                   [--shapes 32] [--out results/learning_speed/joint_errors.txt]
 
 For the first `--shapes` shapes of the split (batches of 16, the learning curves' validation
 shapes) and every checkpoint (or exported model folder), one table row:

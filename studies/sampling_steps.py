@@ -1,29 +1,33 @@
 """Skeleton quality and joint-head time against the number of diffusion sampling steps.
 
-    python benchmarks/sampling_steps.py [--model shipped|DIR|X.ckpt] [--data "data/results_test/*.tar"]
-                                        [--steps 50 25 20 10] [--samples 1] [--seed 0]
+    python studies/sampling_steps.py [--model shipped|DIR|X.ckpt] [--data "data/results_test/*.tar"]
+                                     [--steps 50 25 20 10] [--samples 1] [--seed 0]
 
 `sampling_steps` only sets how many respaced steps the ancestral sampler takes (the weights
 were trained on all 1000 timesteps), so one trained model can be sampled with each count. For
 every count, the skeletons of every shape of `--data` (all splits of a test set made by
-`benchmarks/results.py data`) are generated from the same points and the same seeds, and scored
-with the skeleton metrics of METRICS.md as `rig-lightning evaluate` scores them; the joint head's
+`reports/results.py data`) are generated from the same points and the same seeds, and scored
+with the skeleton metrics of docs/metrics.md as `rig-lightning evaluate` scores them; the joint head's
 time per generated joint is measured in the same run. The joint head is most of `rig`'s
 generation time (docs/downstream.md), so this is the trade to choose `sampling_steps` from.
 """
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 from dataclasses import replace
+from pathlib import Path
 
 import torch
-from harness import load_average, machine
 
 from rig_lightning.data import EvalStream, ExampleConfig, resolve_datasets
 from rig_lightning.evaluate import EvalOptions, Evaluation
 from rig_lightning.export import load_model, resolve_model_path
 from rig_lightning.model import RigAnything
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))  # the machine line of the speed benchmarks
+from harness import load_average, machine  # noqa: E402
 
 SHOWN = ("iou", "precision", "recall", "cd_j2j", "cd_b2b")
 
@@ -72,7 +76,7 @@ def main() -> None:
     path = resolve_model_path(None if args.model == "shipped" else args.model)
     model = load_model(path)
     print(machine())
-    print(f"model {path} (trained with sampling_steps = {model.config.sampling_steps}), data {args.data}, "
+    print(f"model {args.model} (trained with sampling_steps = {model.config.sampling_steps}), data {args.data}, "
           f"{args.samples} sample(s) per shape, seed {args.seed}")
     rows = {steps: score(with_sampling_steps(model, steps), args.data, args.samples, args.seed)
             for steps in args.steps}

@@ -1,10 +1,10 @@
 """Rebuild the results report (docs/RESULTS.md and docs/images/results_*.png) from scratch.
 
-    python benchmarks/results.py all        # the four steps below, in order
-    python benchmarks/results.py data       # training data (2000 of seed 1), test split (200 of seed 99)
-    python benchmarks/results.py ablations  # train the paper's ablations (resumes a stopped run)
-    python benchmarks/results.py evaluate   # every model and baseline on the test split
-    python benchmarks/results.py report     # the report, from the files `evaluate` wrote
+    python reports/results.py all        # the four steps below, in order
+    python reports/results.py data       # training data (2000 of seed 1), test split (200 of seed 99)
+    python reports/results.py ablations  # train the paper's ablations (resumes a stopped run)
+    python reports/results.py evaluate   # every model and baseline on the test split
+    python reports/results.py report     # the report, from the files `evaluate` wrote
 
 The shipped model (`rig_lightning/assets/model`) was trained by `rig-lightning fit --config
 configs/synthetic_small.yaml` on `rig-data synth --out data/synthetic --num 2000 --seed 1`,
@@ -19,7 +19,7 @@ is a training shape).
   committed report: the four runs take about 1 h 40 min on 2 CPU cores); with a budget other than
   the shipped run's 6000 steps the unchanged recipe is trained too (`reference`), so that the
   ablations are compared with a run of the same budget. Runs go to runs/ablations/<name>/ (not in git); their
-  CSV logs and configs are copied to results/ablations/<name>/.
+  CSV logs and configs are copied to results/ablations/<name>/, paths in them repository-relative.
 - `evaluate` runs `rig-lightning evaluate` for the shipped model and every trained ablation
   (results/report/<name>/metrics.json; the shipped model also with a second seed, to show the
   noise of one evaluation), scores the baselines (`baselines.py`) and draws the
@@ -149,6 +149,7 @@ def keep_log(name: str) -> None:
     kept.mkdir(parents=True, exist_ok=True)
     for file in ("metrics.csv", "config.yaml"):
         shutil.copyfile(latest / file, kept / file)
+        relative_paths(kept / file)
 
 
 def checkpoint_step(path: Path) -> int:
@@ -161,6 +162,13 @@ def logged_steps(log: Path) -> int:
     step N are logged under N - 1 (0-based)."""
     with open(log, newline="") as f:
         return 1 + max(int(row["step"]) for row in csv.DictReader(f) if row.get("step"))
+
+
+def relative_paths(file: Path) -> None:
+    """Rewrite the repository's absolute paths in a kept text file as repository-relative ones, so
+    that results/ holds no machine's folder names."""
+    text = file.read_text()
+    file.write_text(text.replace(f"{ROOT}/", "").replace(str(ROOT), "."))
 
 
 def display_path(path: Path) -> str:
@@ -196,6 +204,8 @@ def evaluate_all(args) -> None:
         report = json.loads((out / "metrics.json").read_text())
         report["settings"] |= {"model": display_path(entry["model"]), "steps": entry["steps"]}
         (out / "metrics.json").write_text(json.dumps(report, indent=2) + "\n")
+        for file in ("metrics.json", "metrics.md"):
+            relative_paths(out / file)
     shipped = load_model(shipped_model_dir())
     baselines = score_baselines(test_urls(), shipped.config.num_points, shipped.config.max_joints, EVAL_SEED)
     (REPORT_DATA / "baselines.json").write_text(json.dumps(baselines, indent=2) + "\n")

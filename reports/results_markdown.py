@@ -1,4 +1,4 @@
-"""docs/RESULTS.md and its training-curve figure, from the files `benchmarks/results.py evaluate`
+"""docs/RESULTS.md and its training-curve figure, from the files `reports/results.py evaluate`
 wrote (results/report/) and the shipped run's CSV log (results/shipped/metrics.csv)."""
 from __future__ import annotations
 
@@ -6,7 +6,9 @@ import csv
 import math
 from pathlib import Path
 
-# (key, label, target, True when higher is better); targets from issue 8, in the metric frame
+# (key, label, target, True when higher is better), in the metric frame; the targets are about the
+# paper's own figures for its method (DOI 10.1145/3731149: IoU 0.77, CD-J2J 0.034, CD-B2B 0.020,
+# connectivity accuracy 0.965), rounded, and skinning L1 below its 0.43
 TARGETS = (
     ("iou", "joint IoU", 0.80, True),
     ("precision", "joint precision", 0.80, True),
@@ -87,7 +89,7 @@ def ablation_section(metrics: dict, recipe_steps: int) -> list[str]:
                   "differences between rows of that size are within the noise of one evaluation."]
     if missing:
         lines += ["", "Not trained yet: " + ", ".join(f"`{name}`" for name in missing)
-                  + " (`python benchmarks/results.py ablations` trains them: about 2 hours each on 2 CPU "
+                  + " (`python reports/results.py ablations` trains them: about 2 hours each on 2 CPU "
                   "cores at the shipped budget, or `--steps N` for a shorter shared budget)."]
     diffusion = metrics.get("reference", metrics["shipped"])
     l2 = metrics.get("l2_head")
@@ -145,7 +147,7 @@ def results_markdown(metrics: dict, baselines: dict, test: dict, recipe_steps: i
     settings = shipped["settings"]
     lines = [
         "# Results", "",
-        "<!-- written by `python benchmarks/results.py report`; do not edit by hand -->", "",
+        "<!-- written by `python reports/results.py report`; do not edit by hand -->", "",
         "The shipped model (`rig_lightning/assets/model`, the `small` preset as it was before the joint "
         "pointer and the narrower network of 128 points, docs/learning_speed.md; "
         f"{settings['steps']} steps of "
@@ -154,8 +156,8 @@ def results_markdown(metrics: dict, baselines: dict, test: dict, recipe_steps: i
         "and config in `results/shipped/`) and its ablations and baselines, on "
         f"{test['shapes']} synthetic test shapes drawn with seed {test['seed']}, which no training run "
         f"uses (categories: {', '.join(test['categories'])}). Rebuild everything with "
-        "`python benchmarks/results.py all`; the numbers are in `results/report/`.", "",
-        "Frame of `shared/design/METRICS.md` (longest bounding-box side 1), distances unscaled (papers "
+        "`python reports/results.py all`; the numbers are in `results/report/`.", "",
+        "Frame of docs/metrics.md (longest bounding-box side 1), distances unscaled (papers "
         f"print them x 100). One skeleton per shape (samples = {settings['samples']}, temperature "
         f"{settings['temperature']}, seed {settings['seed']}, {settings.get('sampling_steps', '?')} diffusion "
         "sampling steps per joint); `rig` keeps the best of 4 candidates by default, so its skeletons can "
@@ -185,7 +187,7 @@ def results_markdown(metrics: dict, baselines: dict, test: dict, recipe_steps: i
 
 GAP_NOTES = [
     "## Why the targets are missed, and what would close the gap", "",
-    "- What was tried (docs/learning_speed.md, with every run's CSV in results/curves/): the v "
+    "- What was tried (docs/learning_speed.md, with every run's CSV in results/learning_speed/curves/): the v "
     "target, cheaper heads, lr 1e-3, the end-of-skeleton joint outside every shape; isolating tests "
     "showed the diffusion head alone learns its job in a few hundred steps and that the first hour "
     "is limited by optimisation speed, not by data or generalisation.",

@@ -1,7 +1,7 @@
 """The next-joint head alone, on a fixed conditioning: how many steps it needs to learn a
 distribution of joints when the context is already perfect.
 
-    python benchmarks/head_alone.py [--steps 1000] [--every 250] [--threads 2]
+    python studies/head_alone.py [--steps 1000] [--every 250] [--threads 2]
 
 Set-up: 64 fixed random contexts (N(0, 1) vectors of the `small` width, 256); context c has
 1 to 3 "sibling" modes, points drawn uniformly in [-0.4, 0.4]^3 (metric frame). A training step
@@ -9,7 +9,7 @@ takes 256 (context, mode) pairs, each pair's mode chosen at random, and runs the
 loss (`DiffusionJointHead.loss` with its noise copies, or the L2 head's MSE) and AdamW. Every
 `--every` steps it samples 8 joints per context (50 sampling steps, temperature 1) and prints:
 - error: mean distance of a sample to the nearest mode of its context (metric units; the
-  targets of issue 9 are CD-J2J <= 0.05 in the same frame),
+  learning-speed target, CD-J2J <= 0.05 within 30 minutes, is in the same frame),
 - coverage: the share of modes with a sample within 0.05.
 The L2 head can only learn the mean of the modes: its error stays at the modes' spread.
 Variants (3 blocks): the head of the old `small` preset (256 wide, 8 noise copies, eps), then

@@ -1,15 +1,15 @@
 """How generated skeletons differ from the ground truth: by category, and in near-duplicate joints.
 
-    python benchmarks/generated_skeletons.py CKPT [--data data/synth2k] [--split val]
-                                             [--shapes 110] [--temperature 0.2]
-                                             [--pointer-temperature 0.6] [--drop R ...] [--out FILE]
+    python studies/generated_skeletons.py CKPT [--data data/synth2k] [--split val]
+                                          [--shapes 110] [--temperature 0.2]
+                                          [--pointer-temperature 0.6] [--drop R ...] [--out FILE]
 
 Generates skeletons for the first `--shapes` shapes of the split as validation does (batches of
 16 in the stream's order, each batch with a generator seeded 0, at `--temperature` for the
 diffusion noise and `--pointer-temperature` for the joint pointer's choice) and prints:
 - per category (the assets' `category`): shapes, mean joint counts of the ground truth (G) and
   of the generated skeletons (P), mean |P - G|, the share of shapes more than 3 joints short and
-  long, and the mean joint IoU (shared/design/METRICS.md);
+  long, and the mean joint IoU (docs/metrics.md);
 - near-duplicate joints: joints closer than half the shape's median feature size to an earlier
   joint of the same skeleton, counted by how the earlier one is related to it in the tree
   (parent, sibling, grandparent, other), for the generated and the ground-truth skeletons, per

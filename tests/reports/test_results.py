@@ -1,4 +1,4 @@
-"""benchmarks/results.py: the report trains the recipe as the shipped model was trained."""
+"""reports/results.py: the report trains the recipe as the shipped model was trained."""
 from __future__ import annotations
 
 import importlib.util
@@ -15,14 +15,14 @@ REPO = Path(__file__).resolve().parents[2]
 
 
 def load_results():
-    sys.path.insert(0, str(REPO / "benchmarks"))  # results.py imports its sibling scripts
+    sys.path.insert(0, str(REPO / "reports"))  # results.py imports its sibling scripts
     try:
-        spec = importlib.util.spec_from_file_location("results", REPO / "benchmarks" / "results.py")
+        spec = importlib.util.spec_from_file_location("results", REPO / "reports" / "results.py")
         module = importlib.util.module_from_spec(spec)
         spec.loader.exec_module(module)
         return module
     finally:
-        sys.path.remove(str(REPO / "benchmarks"))
+        sys.path.remove(str(REPO / "reports"))
 
 
 def test_the_recipes_overrides_give_the_shipped_network_from_the_small_preset():
@@ -33,3 +33,11 @@ def test_the_recipes_overrides_give_the_shipped_network_from_the_small_preset():
         key, value = override.removeprefix("--model.network.").split("=", 1)
         fields[key] = yaml.safe_load(value)
     assert replace(PRESETS["small"], **fields) == load_model(shipped_model_dir()).config
+
+
+def test_kept_files_name_repository_paths_relative_to_it(tmp_path):
+    results = load_results()
+    kept = tmp_path / "config.yaml"
+    kept.write_text(f"default_root_dir: {results.ROOT}/runs/ablations/l2_head\ncwd: {results.ROOT}\nother: /elsewhere/x\n")
+    results.relative_paths(kept)
+    assert kept.read_text() == "default_root_dir: runs/ablations/l2_head\ncwd: .\nother: /elsewhere/x\n"
