@@ -9,7 +9,7 @@ trainer:
   logger:
     class_path: lightning.pytorch.loggers.CSVLogger
     init_args:
-      save_dir: /work/main/runs/ablations
+      save_dir: runs/ablations
       name: no_normals
       version: null
       prefix: ''
@@ -96,7 +96,7 @@ trainer:
   plugins: null
   sync_batchnorm: false
   reload_dataloaders_every_n_epochs: 0
-  default_root_dir: /work/main/runs/ablations/no_normals
+  default_root_dir: runs/ablations/no_normals
   enable_autolog_hparams: true
   model_registry: null
 model:
