@@ -3,7 +3,7 @@
 Everything the daemons write (key, sockets, pid files, state, spool, logs) lives under one folder;
 the ports are free ones picked at start, so the cluster touches nothing of the machine's own
 Slurm or munge setup. Client commands find it through `SLURM_CONF` (see `env`).
-Settings follow shared/design/NOTES.md (SLURM): no systemd, no cgroups, one node of 2 CPUs.
+Settings that run in a container without an init system: no systemd, no cgroups, one node of 2 CPUs.
 """
 from __future__ import annotations
 
