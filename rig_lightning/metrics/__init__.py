@@ -1,4 +1,4 @@
-"""Rigging metrics as RigNet defined them (shared/design/METRICS.md).
+"""Rigging metrics as RigNet defined them (docs/metrics.md).
 
 ``functional`` scores one shape; the torchmetrics classes average over a data set and sync under
 DDP. Their ``compute()`` returns a dict of floats: log it with ``self.log_dict(metric.compute())``
