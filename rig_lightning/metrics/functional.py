@@ -1,6 +1,6 @@
 """Rigging metrics for one shape, as RigNet defined them.
 
-The definitions are those of ``shared/design/METRICS.md``, which takes them from the logic of the
+The definitions are those of docs/metrics.md, which takes them from the logic of the
 evaluation scripts of RigNet's author (``dongyang-mt/RigNet``, commit ``0e89b5a``, folder
 ``evaluation/``; the same helpers are in ``zhan-xu/MoRig:utils/eval_utils.py``). This module is our
 own implementation of that description, not a copy of that (GPL) code.
