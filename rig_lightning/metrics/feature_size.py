@@ -3,7 +3,7 @@
 RigNet's author describes the feature size as the mean length of rays shot from a joint,
 perpendicular to its bones, until they hit the surface (about half the local shape diameter). His
 C++ tool was never released; this is our re-implementation of that description
-(``shared/design/METRICS.md``; definitions from ``dongyang-mt/RigNet`` ``evaluation/`` and
+(docs/metrics.md; definitions from ``dongyang-mt/RigNet`` ``evaluation/`` and
 ``zhan-xu/MoRig:utils/eval_utils.py``), written from scratch.
 
 It needs the mesh, so compute it once per asset (e.g. when shards are written) and store it.
