@@ -6,7 +6,7 @@ Everything here is numpy; the data pipeline converts to tensors at the very end.
 
 The functions below are the one place in the project for: validation, BFS serialisation with
 a random order among siblings, forward kinematics and linear blend skinning, the paper's random
-pose augmentation, and the coordinate frame of shared/design/METRICS.md.
+pose augmentation, and the coordinate frame of docs/metrics.md.
 """
 from __future__ import annotations
 
@@ -257,7 +257,7 @@ def pose_augment(
 
 @dataclass(frozen=True)
 class Frame:
-    """The metric frame of shared/design/METRICS.md (also the model's input frame).
+    """The metric frame of docs/metrics.md (also the model's input frame).
 
     `to_unit` moves the centre of the bounding box of the reference vertices to the origin and
     scales its longest side to 1; `from_unit` undoes it (back to the asset's own units).
