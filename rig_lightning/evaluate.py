@@ -36,7 +36,7 @@ from rig_lightning.rigging import skin_vertices, vertex_normals
 from rig_lightning.training import unpad
 from rig_lightning.viz import figure_to_png, skeleton_figure
 
-# what metrics.md says each key means (shared/design/METRICS.md, docs/metrics.md)
+# what metrics.md says each key means (docs/metrics.md)
 DEFINITIONS = {
     "iou": "joint IoU (Dice form) of Hungarian-matched joints within the GT feature size",
     "precision": "matched joints / predicted joints",
