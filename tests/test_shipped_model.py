@@ -16,7 +16,7 @@ from rig_lightning.io.rignet import read_rignet
 from rig_lightning.model import PRESETS
 from rig_lightning.rig import check_tree
 
-SHIPPED_LIMIT_BYTES = 25 * 2**20  # issue 8: at most 25 MB in the package
+SHIPPED_LIMIT_BYTES = 25 * 2**20  # at most 25 MB in the package, so that the wheel stays quick to install
 RIG_SECONDS = 10.0  # "in under a few seconds"; the measured figure is benchmarks/rig_speed.py's
 
 pytestmark = pytest.mark.usefixtures("single_thread")
