@@ -93,7 +93,7 @@ PRESETS: dict[str, RigAnythingConfig] = {
     "paper": RigAnythingConfig(),
     "small": RigAnythingConfig(
         # 128 points and width 128: a quarter of the step time of 256 and 256 for a little less
-        # learned per sample, so ahead by minutes (docs/learning_speed.md, section 8)
+        # learned per sample, so ahead by minutes (docs/learning_speed.md)
         num_points=128,
         max_joints=64,
         width=128,
@@ -103,15 +103,15 @@ PRESETS: dict[str, RigAnythingConfig] = {
         tokenizer_hidden=128,
         fuse_hidden=256,
         pair_hidden=64,  # docs/learning_speed.md: 256 learned no faster per sample, cost more
-        head_width=128,  # as good as 256 alone on a fixed conditioning (benchmarks/head_alone.py)
+        head_width=128,  # as good as 256 alone on a fixed conditioning (studies/head_alone.py)
         head_depth=3,
-        sampling_steps=20,  # the metrics of 50 in half the head's time (benchmarks/sampling_steps.py)
+        sampling_steps=20,  # the metrics of 50 in half the head's time (studies/sampling_steps.py)
         diffusion_batch_mul=4,
         diffusion_target="v",  # half the minutes of eps to a given CD-J2J early in training
         joint_scale=16.0,  # the pointer's offsets (~0.03) then have about unit scale
         joint_pointer=True,  # docs/learning_speed.md: better than random surface points in 6 minutes
         prefix_noise=0.01,  # free per step; ahead of none with one seed, level with another
-        #                     (docs/learning_speed.md, sections 10 and 11)
+        #                     (docs/learning_speed.md)
     ),
     "base": RigAnythingConfig(
         # `small` at twice the points and width and 1.5x the depth: the larger candidate the
