@@ -1,6 +1,6 @@
 # The `small` preset of RigAnythingConfig (tests/test_configs.py keeps the two equal).
 network:
-  num_points: 128  # and width 128: a quarter of the step time of 256 (docs/learning_speed.md, section 8)
+  num_points: 128  # and width 128: a quarter of the step time of 256 (docs/learning_speed.md)
   max_joints: 64
   use_normals: true
   width: 128
@@ -20,12 +20,12 @@ network:
   diffusion_batch_mul: 4
   diffusion_target: v
   joint_pointer: true  # choose an input point (or the end), then the joint's offset from it
-  prefix_noise: 0.01  # training only: noise on the joints the skeleton tokens see (learning_speed.md, sections 10-11)
+  prefix_noise: 0.01  # training only: noise on the joints the skeleton tokens see (docs/learning_speed.md)
 lr: 1.0e-3  # the small network trains faster at 1e-3 than at 3e-4 (docs/learning_speed.md)
 # validation's generation: the diffusion noise at 0.2, the joint pointer's choice at 0.6
-# (docs/learning_speed.md, sections 7, 12 and 13)
+# (docs/learning_speed.md)
 temperature: 0.2
 pointer_temperature: 0.6
 # the best of 4 skeletons by their score (the pointer's and the parents' log-probabilities), as
-# `rig` keeps by default (docs/learning_speed.md, section 14)
+# `rig` keeps by default (docs/learning_speed.md)
 num_samples: 4
