@@ -1,7 +1,7 @@
 # The recipe of the shipped model: the `small` network on procedural creatures, one CPU process
 # (fp32), checkpoints (last + best validation IoU) and a CSV log. The shipped model's network (256
 # points, width 256) took about 2 hours on 2 cores; today's `small` takes a quarter of its step
-# time (docs/learning_speed.md, section 8).
+# time (docs/learning_speed.md).
 # Data: a dataset directory made once with
 #   rig-data synth --out data/synthetic --num 2000 --seed 1 --shard-size 128
 # Run:    rig-lightning fit --config configs/synthetic_small.yaml
