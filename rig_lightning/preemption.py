@@ -4,7 +4,7 @@ Lightning's own handling (`SLURMEnvironment(auto_requeue=True)`) saves `hpc_ckpt
 the signal handler, wherever each process happens to be. Under DDP one rank can take the signal
 while the other already waits in the step's gradient all-reduce; the first then enters the
 checkpoint's barrier, the two collectives never match, and the job hangs until SLURM kills it,
-with no checkpoint (seen with gloo on 2 CPU tasks; Lightning issue #21406). Here the handler only
+with no checkpoint (seen with gloo on 2 CPU tasks, Lightning 2.6). Here the handler only
 notes the signal. After each training batch the ranks combine their notes (one all-reduce of a
 flag); if any rank got the signal, all of them save the checkpoint together, rank 0 requeues the
 job, and training stops. The requeued job restores the newest `hpc_ckpt_N.ckpt` in its
