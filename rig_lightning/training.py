@@ -48,7 +48,7 @@ def adamw(network: nn.Module, lr: float, weight_decay: float, betas: tuple[float
           fused: bool = True) -> torch.optim.AdamW:
     """AdamW with weight decay on the matrices only. `fused`: torch's one-pass kernel where it
     has one (CPU, CUDA) instead of a loop per parameter; 0.41 s instead of 0.44 s per `small`
-    training step on 2 CPU cores (results/train_step_adamw_xeon.txt)."""
+    training step on 2 CPU cores (results/train_step/train_step_adamw_xeon.txt)."""
     params = [p for p in network.parameters() if p.requires_grad]
     fused = fused and all(p.device.type in ("cpu", "cuda") for p in params)
     return torch.optim.AdamW(
