@@ -8,8 +8,8 @@ installed library of a matching version (`pyassimp`, `impasse`), and a child pro
 crash on a damaged file into one error.
 
 Assimp's glTF writer stores 4 weights per vertex, so the tool is asked to keep each vertex's 4
-largest and renormalise them (`-lbw`, as `write_gltf` does); its log says how many it removed,
-and that becomes a note.
+largest and renormalise them (`-lbw`, as `write_gltf` does); its log says how many it removed
+(counted over its own vertices, before identical ones are merged), and that becomes a note.
 """
 
 from __future__ import annotations
@@ -46,7 +46,8 @@ def read_with_assimp(path: Path, tolerance: float) -> RiggedMesh:
         command = [tool() or "assimp", "export", str(path), str(glb), "-fglb2", "-tri", "-lbw", "-l"]
         log = run_tool(command, path, "assimp", reason_of=_failure)
         removed = sum(int(n) for n in _REMOVED.findall(log))
-        return [f"kept the 4 largest skin weights of each vertex ({removed} smaller weights removed)"] if removed else []
+        note = f"kept the 4 largest skin weights of each vertex (Assimp removed {removed} smaller ones)"
+        return [note] if removed else []
 
     return read_through_glb(Path(path), tolerance, convert)
 
