@@ -94,6 +94,7 @@ def run_packages(
             kept = [entry for entry in found if entry["status"] == "kept"]
             summaries.append({
                 **summary, "status": "staged", "version": staged.version, "origin": staged.origin,
+                "licence_file_found": any((base / package.licence_file).is_file() for base in staged.bases()),
                 "found": len(found), "kept": len(kept), "dropped": len(found) - len(kept),
                 "categories": dict(Counter(entry["category"] for entry in kept)),
                 "drop_reasons": dict(Counter(_reason_kind(e["reason"]) for e in found if "reason" in e)),

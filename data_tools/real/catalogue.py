@@ -160,7 +160,7 @@ PACKAGES: tuple[Package, ...] = (
         version="1.0.53",
         split="test",
         licence="Apache-2.0",
-        licence_file="dm_control-1.0.53.dist-info/LICENSE",
+        licence_file="dm_control-1.0.53.dist-info/licenses/LICENSE",
         files=("dm_control/locomotion/walkers/assets/**/*.skn",),
         default_category="quadruped",
     ),

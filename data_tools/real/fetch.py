@@ -40,10 +40,14 @@ class Staged:
     origin: str  # "installed" or "downloaded"
     problems: list[str] = field(default_factory=list)  # archives that could not be unpacked
 
+    def bases(self) -> list[Path]:
+        """The folders the package's relative paths start from: its root and its unpacked archives."""
+        return list(dict.fromkeys([self.root, self.unpacked]))
+
     def files(self) -> list[tuple[Path, str]]:
         """The package's rigged-asset files as (path, path relative to the package root)."""
         found: dict[str, Path] = {}
-        for base in dict.fromkeys([self.root, self.unpacked]):  # each base once
+        for base in self.bases():
             for pattern in self.package.files:
                 for path in base.glob(pattern):
                     if path.is_file():

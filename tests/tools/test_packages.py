@@ -111,6 +111,7 @@ def test_build_splits_by_package_and_writes_the_manifest(tmp_path, monkeypatch):
     first, second = tmp_path / "first", tmp_path / "second"
     mod_root(first, {"person.pmd": box_pmd(), "beast.pmd": box_pmd(height=2.5), "odd.nosuchformat": b"?"})
     mod_root(second, {"dog.pmd": box_pmd(), "copy/beast.pmd": (first / "art/meshes/beast.pmd").read_bytes()})
+    (first / "copyright").write_text("Files: *\nLicense: licence of first\n")
     packages = [
         package("first", "train", ("art/meshes/*.pmd", "art/meshes/*.nosuchformat")),
         package("second", "test", ("art/meshes/**/*.pmd",)),
@@ -145,6 +146,7 @@ def test_build_splits_by_package_and_writes_the_manifest(tmp_path, monkeypatch):
     assert summaries["missing"]["status"] == "unavailable"
     assert "no such package" in summaries["missing"]["reason"]
     assert (summaries["first"]["found"], summaries["first"]["kept"]) == (3, 2)
+    assert summaries["first"]["licence_file_found"] and not summaries["second"]["licence_file_found"]
     assert summaries["second"]["drop_reasons"] == {"duplicate (the same bytes as an earlier file)": 2}
     assert manifest["splits"] == {"train": 2, "val": 0, "test": 0}
     assert json.loads((out / "manifest.json").read_text()) == manifest
