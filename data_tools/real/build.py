@@ -119,6 +119,7 @@ def _convert(staged: Staged, path: Path, relative: str, rules, seen, taken, writ
              "licence": package.licence, "category": category_of(package, relative)}
     where = f"{package.name}/{relative}"
     if sha256 in seen:
+        print(f"{where}: duplicate of {seen[sha256]}", file=sys.stderr)
         return {**entry, "status": "dropped", "reason": f"duplicate of {seen[sha256]} (same bytes)"}
     seen[sha256] = where
     notes: list[str] = []
