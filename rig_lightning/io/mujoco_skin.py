@@ -9,6 +9,9 @@ its bind position.
 
 The skin holds no hierarchy: a bone's parent is the nearest enclosing `<body>` of the MJCF file
 (an `.xml` beside the skin whose `<skin file=...>` names it) that is also a bone.
+
+MuJoCo's frame is z-up; vertices and joints are turned into the y-up frame of glTF and the other
+readers, (x, y, z) -> (x, z, -y): a quarter turn about x, no mirroring.
 """
 
 from __future__ import annotations
@@ -35,7 +38,7 @@ def read_mujoco_skin(path: str | Path, *, renormalize_tolerance: float = 0.0) ->
     num_vertices, num_uvs, num_faces, num_bones = (int(x) for x in read.take("<i4", 4))
     if min(num_vertices, num_uvs, num_faces, num_bones) < 0:
         raise RigFileError(path, None, "a negative count in the header")
-    vertices = read.take("<f4", 3 * num_vertices).reshape(-1, 3).astype(np.float32)
+    vertices = _y_up(read.take("<f4", 3 * num_vertices).reshape(-1, 3))
     read.take("<f4", 2 * num_uvs)
     faces = read.take("<i4", 3 * num_faces).reshape(-1, 3).astype(np.int32)
     check_mesh(vertices, faces, path)
@@ -59,8 +62,13 @@ def read_mujoco_skin(path: str | Path, *, renormalize_tolerance: float = 0.0) ->
     parents = _bone_parents(path, names)
     notes: list[str] = []
     weights = settle_weight_sums(weights, path, renormalize_tolerance, notes)
-    rig = skinned_rig(path, np.asarray(joints, np.float32), parents, names, weights, notes)
+    rig = skinned_rig(path, _y_up(np.asarray(joints).reshape(-1, 3)), parents, names, weights, notes)
     return RiggedMesh(vertices, faces, rig, notes)
+
+
+def _y_up(points: np.ndarray) -> np.ndarray:
+    """z-up points in the y-up frame: (x, y, z) -> (x, z, -y)."""
+    return np.stack([points[:, 0], points[:, 2], -points[:, 1]], axis=1).astype(np.float32)
 
 
 def model_of(path: Path) -> Path:

@@ -48,9 +48,10 @@ def test_bind_positions_weights_and_body_parents(tmp_path):
     mesh = read_rigged(path)
     assert mesh.rig.names == ["torso", "head", "tail"]
     np.testing.assert_array_equal(mesh.rig.parents, [-1, 0, 0])  # 'offset' and 'neck' are no bones
-    np.testing.assert_allclose(mesh.rig.joints, [b[1] for b in BONES], atol=1e-7)
+    y_up = lambda points: [(x, z, -y) for x, y, z in points]  # noqa: E731  MuJoCo is z-up
+    np.testing.assert_allclose(mesh.rig.joints, y_up([b[1] for b in BONES]), atol=1e-7)
     np.testing.assert_allclose(mesh.rig.weights, [[1, 0, 0], [0.5, 0.5, 0], [0, 1, 0], [0, 0, 1]])
-    np.testing.assert_allclose(mesh.vertices, VERTICES)
+    np.testing.assert_allclose(mesh.vertices, y_up(VERTICES))
 
 
 def test_no_model_unknown_body_and_bad_vertex(tmp_path):
