@@ -12,6 +12,7 @@ from rig_lightning.io.gltf_writer import top_influences, write_gltf
 from rig_lightning.rig import Rig
 
 bpy = pytest.importorskip("bpy")
+pytestmark = pytest.mark.blender
 
 NAMES = ["hips", "spine", "head", "arm.L"]
 

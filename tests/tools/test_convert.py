@@ -340,3 +340,20 @@ def test_a_weightless_ground_root_is_pruned(tmp_path):
     assert_same_rig_in_metric_frame(read_shards(tmp_path / "out")["game"], vertices, faces, rig, top4(rig.weights))
     assert two["status"] == "dropped" and "joint 'ground' lies 0.214 outside it" in two["reason"]
     assert inside["status"] == "kept" and inside["num_joints"] == 5 and inside["notes"] == []
+
+
+def test_a_format_whose_reader_is_missing_names_what_to_install(tmp_path, monkeypatch):
+    import importlib.util
+
+    from rig_lightning.io import assimp
+
+    find_spec = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "bpy" else find_spec(name, *a))
+    monkeypatch.setattr(assimp, "tool", lambda: None)
+    (tmp_path / "hero.fbx").write_bytes(b"Kaydara FBX Binary  \x00")
+    (tmp_path / "grunt.smd").write_text("version 1\n")
+    report = run_convert([tmp_path], tmp_path / "out")
+    assert {e["source"]: e["reason"] for e in report["assets"]} == {
+        "grunt.smd": f"reading assimp needs assimp: {assimp.INSTALL}",
+        "hero.fbx": 'reading fbx needs bpy: pip install "rig-lightning[blender]" (bpy, Blender 4.5 as a Python module)',
+    }
