@@ -17,7 +17,6 @@ from rig_lightning.model import PRESETS
 from rig_lightning.rig import check_tree
 
 SHIPPED_LIMIT_BYTES = 25 * 2**20  # at most 25 MB in the package, so that the wheel stays quick to install
-RIG_SECONDS = 10.0  # "in under a few seconds"; the measured figure is benchmarks/rig_speed.py's
 
 pytestmark = pytest.mark.usefixtures("single_thread")
 
@@ -44,7 +43,7 @@ def test_the_shipped_model_rigs_an_unseen_creature_into_a_valid_tree(tmp_path):
     assert main(["rig", str(mesh_path), "--out", str(tmp_path / "out")]) == 0  # no --model: the shipped one
 
     (entry,) = json.loads((tmp_path / "out" / "summary.json").read_text())["inputs"]
-    assert "error" not in entry and entry["seconds"] < RIG_SECONDS
+    assert "error" not in entry  # its speed is benchmarks/rig_speed.py's to measure, not a test's
     rigged = read_rignet(mesh_path, tmp_path / "out" / "creature_rig.txt")
     rig = rigged.rig
     assert rig.num_joints == entry["joints"] >= 2
