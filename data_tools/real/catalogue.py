@@ -5,8 +5,8 @@ inside it) are rigged assets, their licence as the package states it, the split 
 assets goes to, and how an asset's category follows from its path.
 
 Splits are by package, so that no model, and no artist's style, is on both sides: the test
-split is SuperTuxKart (humanoid drivers and characters, birds, a fish) and dm-control (a dog and
-a rat), whose studios and rigs share nothing with the training packages (0 A.D.'s humans and
+split is SuperTuxKart (its characters, karts with drivers, props) and dm-control (a dog and a
+rat), whose studios and rigs share nothing with the training packages (0 A.D.'s humans and
 animals, OpenClonk, Minetest, the Assimp test models, MakeHuman's base mesh). No package goes to
 val: a real validation set would take a package from one side.
 
@@ -14,7 +14,8 @@ Categories: the first rule of the package whose regular expression matches the a
 (lower case, as listed in the manifest) names it; no match gives the package's default. The
 categories are those of the synthetic data (humanoid, quadruped, avian, marine, insectoid,
 serpent, articulated); anthropomorphic mascots that stand on two legs with two arms (Tux, Gnu,
-Konqi) count as humanoid, props with moving parts (flags, carts, doors) as articulated.
+Konqi) count as humanoid, props with moving parts (flags, carts, doors) as articulated, and so do
+SuperTuxKart's karts, a kart with its driver on it.
 """
 
 from __future__ import annotations
@@ -84,12 +85,13 @@ PACKAGES: tuple[Package, ...] = (
         files=("usr/share/games/supertuxkart/data/**/*.spm",),
         default_category="articulated",
         categories=(
+            (r"karts/", "articulated"),  # a kart with its driver, most of it moving with the kart
             (r"puffy|fish", "marine"),
             (r"pidgin|adiumy|bird|parrot|thunderbird", "avian"),
             (r"crab|butterfly", "insectoid"),
             (r"flag|swatter|bomb|chest|parachute|door|rope|propeller|light|carpet|scarf|_tail|steam|bubble",
              "articulated"),
-            (r"karts/|sara|nolok|tux|gnu|konqi|kiki|wilber|girl|guy|women|monkey|ghost", "humanoid"),
+            (r"sara|nolok|tux|gnu|konqi|kiki|wilber|girl|guy|women|monkey|ghost", "humanoid"),
         ),
     ),
     Package(
