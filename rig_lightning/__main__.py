@@ -72,7 +72,8 @@ def build_parser(name: str, function) -> argparse.ArgumentParser:
                                 action=argparse.BooleanOptionalAction, default=param.default, help=help_text)
         elif typing.get_origin(annotation) is typing.Literal:  # a fixed set of words
             parser.add_argument(f"--{param.name.replace('_', '-')}", dest=param.name, default=param.default,
-                                choices=typing.get_args(annotation), help=f"{help_text} (default: {param.default})")
+                                choices=typing.get_args(annotation),
+                                help=f"{help_text} (default: {param.default})")
         else:
             shown = "" if param.default is None else f" (default: {param.default})"
             parser.add_argument(f"--{param.name.replace('_', '-')}", dest=param.name, default=param.default,

@@ -299,7 +299,8 @@ def rig(inputs: list[str], out: Path, model: str | None = None, samples: int = 4
     if samples < 1 or (points is not None and points < 1) or skin_points < 0:
         raise ModelError("--samples and --points must be at least 1, --skin-points at least 0")
     if format not in FORMATS or fbx_preset not in blender.FBX_PRESETS:
-        raise ModelError(f"--format is one of {', '.join(FORMATS)}, --fbx-preset one of {', '.join(blender.FBX_PRESETS)}")
+        raise ModelError(f"--format is one of {', '.join(FORMATS)}, "
+                         f"--fbx-preset one of {', '.join(blender.FBX_PRESETS)}")
     formats = FORMATS[format]
     if "fbx" in formats and importlib.util.find_spec("bpy") is None:
         raise ModelError(f"--format {format} writes FBX through Blender, which needs bpy: {blender.INSTALL}")

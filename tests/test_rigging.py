@@ -279,8 +279,8 @@ def test_rig_format_fbx_opens_in_blender(tiny_model_dir, tmp_path, preset):
     weights summing to 1, and posing a bone moves part of the mesh."""
     bpy = pytest.importorskip("bpy")
     path = capsule(tmp_path / "capsule.obj")
-    args = rig_args(tiny_model_dir, tmp_path / "out", path, joints=5) + ["--format", "all", "--fbx-preset", preset]
-    assert main(args) == 0
+    args = ["--format", "all", "--fbx-preset", preset]
+    assert main(rig_args(tiny_model_dir, tmp_path / "out", path, joints=5) + args) == 0
     (entry,) = json.loads((tmp_path / "out" / "summary.json").read_text())["inputs"]
     assert set(entry["outputs"]) == {"glb", "fbx", "rig_txt", "png"}
     rig = read_gltf(tmp_path / "out" / "capsule.glb").rig
@@ -294,7 +294,7 @@ def test_rig_format_fbx_opens_in_blender(tiny_model_dir, tmp_path, preset):
         name: rig.names[p] if p >= 0 else None for name, p in zip(rig.names, rig.parents)
     }
     heads = np.array([list(armature.matrix_world @ bones[name].head_local) for name in rig.names])
-    np.testing.assert_allclose(heads, y_up_to_z_up(rig.joints), atol=1e-4 * 30)  # the capsule is 30 units tall
+    np.testing.assert_allclose(heads, y_up_to_z_up(rig.joints), atol=1e-4 * 30)  # 1e-4 of the 30-unit capsule
     assert sorted(g.name for g in mesh.vertex_groups) == sorted(rig.names)
     np.testing.assert_allclose(weight.sum(1), 1.0, atol=1e-4)
     assert_a_posed_leaf_moves_its_vertices(bpy, armature, mesh, weight)
@@ -304,7 +304,9 @@ def test_format_fbx_without_blender_is_one_line(tiny_model_dir, tmp_path, monkey
     import importlib.util
 
     find_spec = importlib.util.find_spec
-    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "bpy" else find_spec(name, *a))
+    monkeypatch.setattr(  # bpy not installed
+        importlib.util, "find_spec", lambda name, *args: None if name == "bpy" else find_spec(name, *args)
+    )
     path = capsule(tmp_path / "capsule.obj")
     assert main(rig_args(tiny_model_dir, tmp_path / "out", path) + ["--format", "fbx"]) == 2
     assert capsys.readouterr().err.strip().splitlines() == [

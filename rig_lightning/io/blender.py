@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import shutil
 import sys
 from pathlib import Path
 
@@ -157,21 +158,24 @@ def main(argv: list[str] | None = None) -> None:
         else:
             notes = _to_fbx(bpy, args.source, args.target, args.option)
     except RigFileError as error:
-        _exit(error.reason)
+        _exit(error.reason, bpy)
     except Exception as error:  # Blender's importers raise RuntimeError("Error: ...") and more
         message = str(error).strip().splitlines()
-        _exit(f"Blender could not read it ({message[0] if message else type(error).__name__})")
+        _exit(f"Blender could not read it ({message[0] if message else type(error).__name__})", bpy)
     for note in notes:
         print(NOTE + note)
-    _exit(None)
+    _exit(None, bpy)
 
 
-def _exit(reason: str | None) -> None:
-    """Leave at once: bpy's exit handlers can hang the interpreter's shutdown."""
+def _exit(reason: str | None, bpy=None) -> None:
+    """Leave at once (bpy's exit handlers can hang the interpreter's shutdown), removing the
+    temporary folder Blender made, which those handlers would have removed."""
     if reason:
         print(reason, file=sys.stderr)
     sys.stdout.flush()
     sys.stderr.flush()
+    if bpy is not None:
+        shutil.rmtree(bpy.app.tempdir, ignore_errors=True)
     os._exit(1 if reason else 0)
 
 

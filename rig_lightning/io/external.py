@@ -27,8 +27,9 @@ def run_tool(
     reason_of: Callable[[str], str | None] | None = None,
 ) -> str:
     """Run `command` (a converter reading `path`); its stdout and stderr together. A non-zero
-    exit, a signal or the time limit raise RigFileError naming `path`; the reason is
-    `reason_of(output)` where given and not None, else the last line on stderr."""
+    exit, a signal or the time limit raise RigFileError naming `path`. The reason is
+    `reason_of(output)` where given (a tool whose stderr is a log), else the last line on stderr;
+    failing those, the exit code."""
     try:
         done = subprocess.run(command, capture_output=True, text=True, errors="replace", timeout=timeout)
     except subprocess.TimeoutExpired:
@@ -40,10 +41,9 @@ def run_tool(
         return output
     if done.returncode < 0:
         raise RigFileError(path, None, f"{tool} crashed reading it ({signal.Signals(-done.returncode).name})")
-    reason = reason_of(output) if reason_of else None
     lines = [line.strip() for line in done.stderr.splitlines() if line.strip()]
-    fallback = lines[-1] if lines else f"{tool} failed (exit code {done.returncode})"
-    raise RigFileError(path, None, reason or fallback)
+    reason = reason_of(output) if reason_of else lines[-1] if lines else None
+    raise RigFileError(path, None, reason or f"{tool} failed (exit code {done.returncode})")
 
 
 def read_through_glb(path: Path, tolerance: float, convert: Callable[[Path], list[str]]) -> RiggedMesh:

@@ -275,7 +275,9 @@ def read_gltf(path: str | Path, *, renormalize_tolerance: float = 0.0) -> Rigged
         column[ancestor], binds = len(joint_nodes), np.concatenate([binds, bind[None]])
         weights = np.concatenate([weights, np.zeros((len(weights), 1), weights.dtype)], 1)
         joint_nodes.append(ancestor)
-        joint_parents = np.asarray([_nearest_joint(n, parent, column, include_self=False) for n in joint_nodes])
+        joint_parents = np.asarray(
+            [_nearest_joint(n, parent, column, include_self=False) for n in joint_nodes]
+        )
         kept = np.flatnonzero(_weighted_or_above(joint_parents, weights))  # the ancestor holds weighted roots
         notes.append(
             f"joined the roots {', '.join(repr(_node_name(nodes, n)) for n in roots)} under their common "

@@ -28,11 +28,12 @@ def chain_rig(num_joints: int, influences: int):
     mesh = trimesh.creation.capsule(height=1.0, radius=0.2, count=[10, 10])
     shift = np.array([0.1, 0.2, 0.3])
     vertices = np.asarray(mesh.vertices) + shift
-    joints = np.stack([np.zeros(num_joints), np.zeros(num_joints), np.linspace(-0.45, 0.45, num_joints)], 1) + shift
+    joints = np.linspace([0, 0, -0.45], [0, 0, 0.45], num_joints) + shift
     weights = np.exp(-np.linalg.norm(vertices[:, None] - joints[None], axis=2) / 0.1)
     weights[np.arange(len(weights))[:, None], np.argsort(-weights, 1)[:, influences:]] = 0
     weights /= weights.sum(1, keepdims=True)
-    return vertices, mesh.faces, Rig(joints, np.arange(num_joints) - 1, [f"bone_{k}" for k in range(num_joints)], weights)
+    names = [f"bone_{k}" for k in range(num_joints)]
+    return vertices, mesh.faces, Rig(joints, np.arange(num_joints) - 1, names, weights)
 
 
 def write_smd(path, vertices, faces, rig):
@@ -80,7 +81,9 @@ def test_more_than_four_weights_keep_the_largest_with_a_note(tmp_path):
     np.put_along_axis(top, ids, values, axis=1)
     np.testing.assert_allclose(mesh.rig.weights, top[nearest], atol=1e-6)
     removed = 2 * 3 * 200  # 2 of 6 links at each corner of the 200 triangles (SMD lists corners)
-    assert mesh.notes == [f"kept the 4 largest skin weights of each vertex (Assimp removed {removed} smaller ones)"]
+    assert mesh.notes == [
+        f"kept the 4 largest skin weights of each vertex (Assimp removed {removed} smaller ones)"
+    ]
 
 
 def test_a_damaged_file_is_one_error(tmp_path):

@@ -33,7 +33,7 @@ def synthetic_rig(num_joints: int = 6, scale: float = 100.0):
         joints = [[0, 0, -0.4], [0, 0, -0.15], [0, 0, 0.1], [0, 0, 0.3], [0, 0, 0.45], [0.12, 0, 0.15]]
         parents, names = PARENTS, NAMES
     else:  # a chain
-        joints = np.stack([np.zeros(num_joints), np.zeros(num_joints), np.linspace(-0.45, 0.45, num_joints)], 1)
+        joints = np.linspace([0, 0, -0.45], [0, 0, 0.45], num_joints)
         parents, names = np.arange(num_joints) - 1, [f"bone_{k}" for k in range(num_joints)]
     joints = (np.asarray(joints) + shift) * scale
     distance = np.linalg.norm(vertices[:, None] - joints[None], axis=2) / scale
@@ -140,5 +140,6 @@ def test_bad_files_are_one_line_each_and_the_rest_converted(files, tmp_path, cap
     for name, reason in EXPECTED.items():
         assert status[name][0] == "dropped" and status[name][1].startswith(reason), (name, status[name])
     err = capsys.readouterr().err
-    assert "Traceback" not in err and sum(line.startswith(str(files["data"])) for line in err.splitlines()) == 7
+    assert "Traceback" not in err
+    assert sum(line.startswith(str(files["data"])) for line in err.splitlines()) == len(EXPECTED)
 

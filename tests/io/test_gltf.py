@@ -376,7 +376,7 @@ def edit_ibm_count(gltf):
 @pytest.mark.parametrize(
     "kwargs, message",
     [
-        ({"parents": (None, None)}, "several roots: 'a', 'b' each carry skin weight, and no node holds them all"),
+        ({"parents": (None, None)}, "several roots: 'a', 'b' each carry skin weight, and no node holds them"),
         ({"weights": np.tile([0.5, 0.3, 0, 0], (4, 1))}, "skin weights of vertex 0 sum to 0.8000, not 1"),
         (
             {"positions": np.array([[0, 0, 0], [1, 0, 0], [np.nan, 1, 0], [1, 1, 0]])},
@@ -427,13 +427,15 @@ def test_several_roots_are_joined_under_their_common_ancestor(tmp_path):
     a = builder.node(group, name="a", translation=[0, 0.5, 0])
     b = builder.node(group, name="b", translation=[0, 1, 0])
     binds = [[5, 0.5, 2], [5, 1, 2]]
-    ibm = np.stack([np.linalg.inv(trimesh.transformations.translation_matrix(t)).T.reshape(16) for t in binds])
-    builder.gltf.skins.append(pygltflib.Skin(joints=[a, b], inverseBindMatrices=builder.accessor(ibm, FLOAT, "MAT4")))
+    ibm = np.stack([trimesh.transformations.translation_matrix(-np.array(t)).T.reshape(16) for t in binds])
+    builder.gltf.skins.append(
+        pygltflib.Skin(joints=[a, b], inverseBindMatrices=builder.accessor(ibm, FLOAT, "MAT4"))
+    )
     primitive = pygltflib.Primitive(
         attributes=pygltflib.Attributes(
             POSITION=builder.accessor(np.array([[5, 0, 2], [6, 0, 2], [5, 1, 2], [6, 1, 2]]), FLOAT, "VEC3"),
             JOINTS_0=builder.accessor(np.tile([0, 1, 0, 0], (4, 1)), USHORT, "VEC4"),
-            WEIGHTS_0=builder.accessor(np.array([[1, 0, 0, 0], [1, 0, 0, 0], [0, 1, 0, 0], [0, 1, 0, 0]]), FLOAT, "VEC4"),
+            WEIGHTS_0=builder.accessor(np.eye(4)[[0, 0, 1, 1]], FLOAT, "VEC4"),
         ),
         indices=builder.accessor(np.array([0, 1, 2, 1, 3, 2]), USHORT, "SCALAR"),
     )
@@ -444,7 +446,8 @@ def test_several_roots_are_joined_under_their_common_ancestor(tmp_path):
     np.testing.assert_allclose(mesh.rig.joints, [[5, 0.5, 2], [5, 1, 2], [5, 0, 2]], atol=1e-6)
     np.testing.assert_allclose(mesh.rig.weights[:, 2], 0)
     assert mesh.notes == [
-        "joined the roots 'a', 'b' under their common ancestor node 'group', added as a joint at its rest position"
+        "joined the roots 'a', 'b' under their common ancestor node 'group', "
+        "added as a joint at its rest position"
     ]
 
 

@@ -328,7 +328,8 @@ def test_a_weightless_ground_root_is_pruned(tmp_path):
     the same root with a second child, or inside the mesh, stays and is judged as before."""
     vertices, faces, rig = creature()
     write_glb(tmp_path / "game.glb", vertices, faces, with_ground_root(rig, [0, 0, -1.0]))
-    write_glb(tmp_path / "two_children.glb", vertices, faces, with_ground_root(rig, [0, 0, -1.0], children=(0, 2)))
+    two_children = with_ground_root(rig, [0, 0, -1.0], children=(0, 2))
+    write_glb(tmp_path / "two_children.glb", vertices, faces, two_children)
     write_glb(tmp_path / "inside.glb", vertices, faces, with_ground_root(rig, [0, 0, -0.6]))
     report = run_convert([tmp_path], tmp_path / "out")
     game, inside, two = (entry(report, name) for name in ("game.glb", "inside.glb", "two_children.glb"))
@@ -337,7 +338,8 @@ def test_a_weightless_ground_root_is_pruned(tmp_path):
         "pruned the root 'ground' (0.214 outside): no skin weight, outside the mesh (metric frame), "
         "one child; 'bone_0' is the root"
     ]
-    assert_same_rig_in_metric_frame(read_shards(tmp_path / "out")["game"], vertices, faces, rig, top4(rig.weights))
+    game_asset = read_shards(tmp_path / "out")["game"]
+    assert_same_rig_in_metric_frame(game_asset, vertices, faces, rig, top4(rig.weights))
     assert two["status"] == "dropped" and "joint 'ground' lies 0.214 outside it" in two["reason"]
     assert inside["status"] == "kept" and inside["num_joints"] == 5 and inside["notes"] == []
 
@@ -345,15 +347,17 @@ def test_a_weightless_ground_root_is_pruned(tmp_path):
 def test_a_format_whose_reader_is_missing_names_what_to_install(tmp_path, monkeypatch):
     import importlib.util
 
-    from rig_lightning.io import assimp
+    from rig_lightning.io import assimp, blender
 
     find_spec = importlib.util.find_spec
-    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "bpy" else find_spec(name, *a))
+    monkeypatch.setattr(  # bpy not installed
+        importlib.util, "find_spec", lambda name, *args: None if name == "bpy" else find_spec(name, *args)
+    )
     monkeypatch.setattr(assimp, "tool", lambda: None)
     (tmp_path / "hero.fbx").write_bytes(b"Kaydara FBX Binary  \x00")
     (tmp_path / "grunt.smd").write_text("version 1\n")
     report = run_convert([tmp_path], tmp_path / "out")
     assert {e["source"]: e["reason"] for e in report["assets"]} == {
         "grunt.smd": f"reading assimp needs assimp: {assimp.INSTALL}",
-        "hero.fbx": 'reading fbx needs bpy: pip install "rig-lightning[blender]" (bpy, Blender 4.5 as a Python module)',
+        "hero.fbx": f"reading fbx needs bpy: {blender.INSTALL}",
     }
