@@ -157,4 +157,6 @@ def _reason_kind(reason: str) -> str:
         return "duplicate (the same bytes as an earlier file)"
     if reason.startswith(("unknown format", "reading ")):
         return reason.split(" (")[0]  # the suffix or the missing package is the kind
-    return re.sub(r"\d+(\.\d+)?", "N", reason.split(": ")[0])
+    kind = re.sub(r"^\S*/\S*: ", "", reason).split(" (")[0]  # an error in another file: its path
+    kind = re.sub(r"'[^']*'(, '[^']*')*(, \.\.\.)?", "'…'", kind)
+    return re.sub(r"\d+(\.\d+)?", "N", kind)
