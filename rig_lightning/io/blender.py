@@ -45,7 +45,7 @@ FBX_PRESETS: dict[str, dict] = {
     "blender": {**_COMMON},
     # scale and axis conversion baked into the data: Unity shows scale 1 and no -90 degree root
     "unity": {**_COMMON, "apply_scale_options": "FBX_SCALE_ALL", "bake_space_transform": True},
-    # centimetre units in the header (Unreal's unit), data left as is
+    # Blender's default scaling, spelled out: the header's centimetre is Unreal's own unit
     "unreal": {**_COMMON, "apply_scale_options": "FBX_SCALE_NONE", "apply_unit_scale": True},
 }
 ARMATURE_NAME = {"unreal": "Armature"}  # Unreal takes an armature of this name as the scene root, not a bone
