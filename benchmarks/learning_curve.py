@@ -9,6 +9,10 @@
         --out results/curves/small_t0.5.csv -- <the run's arguments> --model.temperature=0.5
     # several runs on one plot (metrics against minutes and against samples seen)
     python benchmarks/learning_curve.py plot results/curves/*.csv --out docs/images/curves.png
+    # a checkpoint to commit between stretches (optimizer moments in bfloat16), then resume it
+    python benchmarks/learning_curve.py pack runs/x/checkpoints/last.ckpt --out results/x/resume.ckpt
+    python benchmarks/learning_curve.py run --out results/curves/small.csv --minutes 60 \
+        --every 100 --resume results/x/resume.ckpt -- <the run's arguments>
     # one run as a markdown table (every row, or every k-th and the last)
     python benchmarks/learning_curve.py table results/curves/small.csv [--every-row 2]
 
@@ -156,6 +160,21 @@ def rescore(kept: Path, curve: Path, out: Path, cli_args: list[str]) -> None:
         write_curve(rows, out)
 
 
+def pack(ckpt: Path, out: Path) -> None:
+    """Write a checkpoint small enough to commit between stretches of a campaign: the
+    optimizer's moments in bfloat16 (AdamW casts them back to its parameters' float32 when the
+    checkpoint is loaded), the weights, EMA weights and everything else as they are."""
+    checkpoint = torch.load(ckpt, map_location="cpu", weights_only=False)
+    for optimizer in checkpoint.get("optimizer_states", []):
+        for state in optimizer["state"].values():
+            for key, value in state.items():
+                if key != "step" and torch.is_tensor(value) and value.is_floating_point():
+                    state[key] = value.to(torch.bfloat16)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    torch.save(checkpoint, out)
+    print(f"packed {ckpt} ({ckpt.stat().st_size / 2**20:.1f} MB) -> {out} ({out.stat().st_size / 2**20:.1f} MB)")
+
+
 def read_curve(path: Path) -> list[dict[str, float]]:
     """The rows of a CSV written by `run` (empty cells left out)."""
     with path.open() as file:
@@ -248,6 +267,9 @@ def main(argv: list[str] | None = None) -> None:
     rescore_parser.add_argument("kept", type=Path, help="the run's --keep-checkpoints folder")
     rescore_parser.add_argument("--curve", type=Path, required=True, help="the run's CSV")
     rescore_parser.add_argument("--out", type=Path, required=True, help="CSV to write")
+    pack_parser = commands.add_parser("pack", help="a checkpoint small enough to commit (bf16 moments)")
+    pack_parser.add_argument("ckpt", type=Path)
+    pack_parser.add_argument("--out", type=Path, required=True, help="checkpoint to write")
     plot_parser = commands.add_parser("plot", help="draw several curves on one figure")
     plot_parser.add_argument("curves", type=Path, nargs="+")
     plot_parser.add_argument("--out", type=Path, required=True, help="PNG to write")
@@ -262,6 +284,8 @@ def main(argv: list[str] | None = None) -> None:
             args.resume)
     elif args.command == "rescore":
         rescore(args.kept, args.curve, args.out, cli_args)
+    elif args.command == "pack":
+        pack(args.ckpt, args.out)
     elif args.command == "plot":
         plot(args.curves, args.out)
     else:

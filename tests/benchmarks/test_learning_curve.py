@@ -5,6 +5,7 @@ import importlib.util
 from pathlib import Path
 
 import pytest
+import torch
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -46,9 +47,12 @@ def test_a_resumed_curve_goes_on_from_its_checkpoint_and_appends_its_rows(tmp_pa
     args = tiny_fit_args(tmp_path / "run", 1)
     curve = tmp_path / "curve.csv"
     learning_curve.run(curve, minutes=10, every=2, cli_args=args, steps=2)
-    last = tmp_path / "run" / "checkpoints" / "last.ckpt"
-    assert last.is_file()
-    learning_curve.run(curve, minutes=10, every=2, cli_args=args, steps=4, resume=last)
+    last, packed = tmp_path / "run" / "checkpoints" / "last.ckpt", tmp_path / "packed.ckpt"
+    learning_curve.pack(last, packed)  # what a campaign commits between stretches
+    moments = torch.load(packed, weights_only=False)["optimizer_states"][0]["state"][0]
+    assert moments["exp_avg"].dtype == moments["exp_avg_sq"].dtype == torch.bfloat16
+    assert packed.stat().st_size < last.stat().st_size
+    learning_curve.run(curve, minutes=10, every=2, cli_args=args, steps=4, resume=packed)
     rows = learning_curve.read_curve(curve)
     assert [r["step"] for r in rows] == [2, 4]  # the resumed run starts at the checkpoint's step
     assert [r["stretch"] for r in rows] == [0, 1]
