@@ -7,6 +7,7 @@ parents first, so every parent index is smaller than its children's.
 """
 from __future__ import annotations
 
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -102,17 +103,54 @@ class Body:
     """A rig under construction: joints (parents first) and the solid parts each one moves.
 
     `rigid` marks an articulated object, whose parts are skinned one-hot to their owner;
-    `blend` is the smooth-union width of its surface; `variant` names the kind of shape.
+    `blend` is the smooth-union width of its surface; `variant` names the kind of shape and
+    `pose` its rest pose. `items` are the loose layers it wears or holds (clothing and props,
+    see `layers`), in layering order; `tags` name the optional feature (wings, whiskers, ...)
+    each part belongs to, "" for the plain body.
     """
 
     variant: str
     rigid: bool = False
     blend: float = 0.0
+    pose: str = "rest"
     positions: list = field(default_factory=list)
     parents: list = field(default_factory=list)
     names: list = field(default_factory=list)
     parts: list = field(default_factory=list)
     owners: list = field(default_factory=list)
+    tags: list = field(default_factory=list)
+    items: list = field(default_factory=list)
+    _tag: str = ""
+
+    @contextmanager
+    def feature(self, name: str):
+        """Tag the parts added inside the block as belonging to the feature `name`."""
+        outer, self._tag = self._tag, name
+        try:
+            yield
+        finally:
+            self._tag = outer
+
+    def features(self) -> list[str]:
+        """The optional features this body has, sorted."""
+        return sorted(set(self.tags) - {""})
+
+    def parts_of(self, joints) -> tuple[int, ...]:
+        """Indices of the parts moved by any of `joints`."""
+        joints = set(joints)
+        return tuple(i for i, owner in enumerate(self.owners) if owner in joints)
+
+    def surface(self, joints, origin, direction, reach: float = 1.0) -> np.ndarray:
+        """Where the ray from `origin` along `direction` first leaves the parts of `joints`
+        (to 1/200 of `reach`), to rest an accessory on them."""
+        along = np.linspace(0, reach, 201)
+        points = np.asarray(origin, float) + np.outer(along, unit(direction))
+        inside = np.min([self.parts[i].sdf(points) for i in self.parts_of(joints)], 0) < 0
+        return points[int(np.argmin(inside)) if not inside.all() else -1]
+
+    def wear(self, item) -> None:
+        """Add a loose layer (a `layers.Shell` or `layers.Prop`) over what is there already."""
+        self.items.append(item)
 
     def room(self) -> int:
         """How many joints may still be added."""
@@ -133,6 +171,7 @@ class Body:
         """Add a solid part moved by joint `owner`."""
         self.parts.append(primitive)
         self.owners.append(owner)
+        self.tags.append(self._tag)
 
     def bone(self, a: int, b: int, ra: float, rb: float) -> None:
         """A tapered capsule from joint a to joint b, moved by a."""

@@ -41,7 +41,9 @@ def draw_asset(ax, asset, light=LIGHT) -> None:
     ax.set_box_aspect((1, 1, 1), zoom=1.25)
     ax.view_init(elev=15, azim=-60)
     ax.set_axis_off()
-    ax.set_title(f"{asset.category} ({asset.extra.get('variant')}, {asset.rig.num_joints} j)", fontsize=7)
+    worn = [asset.extra.get("pose"), asset.extra.get("clothing"), *asset.extra.get("accessories", [])]
+    worn = ", ".join(str(w) for w in worn if w not in (None, "none", "rest"))
+    ax.set_title(f"{asset.category} ({asset.extra.get('variant')}, {asset.rig.num_joints} j)\n{worn}", fontsize=6)
 
 
 def render_gallery(out: Path, seed: int = 0, per_category: int = 2) -> Path:

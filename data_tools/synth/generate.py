@@ -10,6 +10,7 @@ still gives one deterministic asset.
 from __future__ import annotations
 
 from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
 from functools import partial
 from multiprocessing import get_context
 from pathlib import Path
@@ -21,13 +22,16 @@ from rig_lightning.io.shards import Asset, DatasetWriter
 from rig_lightning.metrics.functional import feature_size
 from rig_lightning.rig import MAX_JOINTS, Frame, Rig
 
-from .animals import avian, quadruped
+from .animals import quadruped
+from .avian import avian
 from .bodies import Body
 from .crawlers import insectoid, serpent
 from .humanoid import humanoid
+from .layers import Layers, Shell
 from .marine import marine
+from .meshing import Solid, defects, mesh_parts
 from .objects import articulated
-from .meshing import defects, mesh_parts
+from .sdf import Union
 from .skinning import skin_weights
 
 BUILDERS = {
@@ -42,6 +46,9 @@ BUILDERS = {
 CATEGORIES = tuple(BUILDERS)
 MAX_ATTEMPTS = 8
 TARGET_VERTICES = (3000, 8000)
+# Clothing doubles the surface it covers (inside and out); up to this many times the vertices
+# keep the body under it as finely meshed, within the accepted range.
+LAYERED_VERTICES, MAX_TARGET = 3.0, 8500
 
 
 def category_of(index: int) -> str:
@@ -50,29 +57,46 @@ def category_of(index: int) -> str:
     return CATEGORIES[index % len(CATEGORIES)]
 
 
+@dataclass
+class Draft:
+    """An accepted draw: the body as built, its solid as meshed (vertices in the builder's
+    frame, in the asset's vertex order, with their layer labels) and the asset."""
+
+    body: Body
+    solid: Solid
+    asset: Asset
+
+
 def generate_asset(seed: int, index: int, category: str | None = None) -> Asset:
     """The asset number `index` of the dataset drawn with `seed` (both non-negative), in the
     metric frame, with key `synth_{seed}_{index:06d}`; the same arguments give the same arrays."""
+    return generate_draft(seed, index, category).asset
+
+
+def generate_draft(seed: int, index: int, category: str | None = None) -> Draft:
+    """`generate_asset`, with the body and solid it was made from."""
     category = category or category_of(index)
     if category not in BUILDERS:
         raise ValueError(f"unknown category {category!r}; expected one of {', '.join(CATEGORIES)}")
     problems = []
     for attempt in range(MAX_ATTEMPTS):
         rng = np.random.default_rng([seed, index, attempt])
-        asset, problems = _attempt(rng, category, key=f"synth_{seed}_{index:06d}")
-        if asset is not None:
-            return asset
+        draft, problems = _attempt(rng, category, key=f"synth_{seed}_{index:06d}")
+        if draft is not None:
+            return draft
     raise RuntimeError(f"no valid {category} for seed {seed}, index {index}: {'; '.join(problems)}")
 
 
-def _attempt(rng: np.random.Generator, category: str, key: str) -> tuple[Asset | None, list[str]]:
+def _attempt(rng: np.random.Generator, category: str, key: str) -> tuple[Draft | None, list[str]]:
     body: Body = BUILDERS[category](rng)
     joints = np.asarray(body.positions)
-    solid = mesh_parts(body.parts, body.blend, int(rng.integers(*TARGET_VERTICES)))
+    layers = Layers(Union(body.parts, body.blend), body.items)
+    extra_surface = min(layers.area() / Layers(layers.body, []).area(), LAYERED_VERTICES)
+    solid = mesh_parts(layers, min(int(rng.integers(*TARGET_VERTICES) * extra_surface), MAX_TARGET))
     problems = defects(solid, joints)
     if problems:
         return None, problems
-    weights = skin_weights(solid.vertices, body, solid.union.parts, solid.step)
+    weights = skin_weights(solid, body)
     # A quarter turn about the vertical is exact, so facing varies at no cost to the mesh.
     turn = _quarter_turn(int(rng.integers(4)))
     vertices, joints = solid.vertices @ turn.T, joints @ turn.T
@@ -94,9 +118,22 @@ def _attempt(rng: np.random.Generator, category: str, key: str) -> tuple[Asset |
             "original_center": frame.center.tolist(),
             "original_scale": float(frame.scale),
             "variant": body.variant,
+            **description(body),
         },
     )
-    return asset, []
+    return Draft(body, solid, asset), []
+
+
+def description(body: Body) -> dict:
+    """What a study may split results by: the rest pose, the clothing ("none", "robe",
+    "shirt_trousers", ...), the rigid accessories and the optional features of the body."""
+    cloth = [item.kind for item in body.items if isinstance(item, Shell) and item.owner is None]
+    return {
+        "pose": body.pose,
+        "clothing": "_".join(cloth) or "none",
+        "accessories": [item.kind for item in body.items if item.owner is not None],
+        "features": body.features(),
+    }
 
 
 def _quarter_turn(turns: int) -> np.ndarray:

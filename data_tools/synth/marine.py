@@ -1,11 +1,15 @@
-"""Marine creatures: fish (a spine chain to a tail fin, with pectoral, dorsal and other fins) and
-cephalopods (octopus and squid: a mantle over a head ringed with curling arms).
+"""Marine creatures: fish (a spine chain to a tail fin, with pectoral, dorsal and other fins,
+sometimes thin barbels and eyeballs; from deep-bodied to eel-like, swimming straight, swaying or
+turning) and cephalopods (octopus and squid: a mantle over a head ringed with curling arms).
 """
 from __future__ import annotations
 
 import numpy as np
 
 from .bodies import X, Y, Z, Body, chain_names, curve_points, mirror, plate, rotate, segment_ellipsoid, side_name, sphere, tapered, unit
+from .features import THIN, eyeballs
+
+TURN, BARBELS, EYEBALLS = 0.15, 0.25, 0.4
 
 
 def marine(rng: np.random.Generator) -> Body:
@@ -14,21 +18,23 @@ def marine(rng: np.random.Generator) -> Body:
 
 
 def fish(rng: np.random.Generator) -> Body:
-    """A random fish swimming along +z, its body swaying sideways: 12 to 33 joints."""
-    body = Body("fish", blend=rng.uniform(0.01, 0.03))
-    height, head_at = rng.uniform(0.08, 0.2), rng.uniform(0.15, 0.3)
+    """A random fish swimming along +z, its body swaying sideways or turning: 12 to 41 joints."""
+    turn = rng.uniform(0.15, 0.35) * rng.choice([-1, 1]) if rng.random() < TURN else 0.0
+    sway, waves, phase = rng.uniform(0, 0.12), rng.uniform(0.3, 1.2), rng.uniform(0, 2 * np.pi)
+    pose = "turn" if turn else "swim" if sway > 0.03 else "straight"
+    body = Body("fish", blend=rng.uniform(0.01, 0.03), pose=pose)
+    height, head_at = rng.uniform(0.05, 0.22), rng.uniform(0.15, 0.3)
     width = height * rng.uniform(0.35, 0.8)
-    sway, waves, phase = rng.uniform(0, 0.1), rng.uniform(0.3, 1.2), rng.uniform(0, 2 * np.pi)
 
     def centre(u):  # the body line, u = 0 at the nose to 1 at the base of the tail
         u = np.asarray(u, float)
-        return np.stack([sway * u * np.sin(2 * np.pi * waves * u + phase), 0.02 * np.sin(3 * u), 0.5 - u], -1)
+        return np.stack([sway * u * np.sin(2 * np.pi * waves * u + phase) + turn * u**2, 0.02 * np.sin(3 * u), 0.5 - u], -1)
 
     def thickness(u):  # blunt head, deepest a third of the way back, thin at the tail
         u = np.asarray(u, float)
         return np.maximum((u + 0.05) ** 0.43 * (1.05 - u) / 0.56, 0.15)
 
-    segments = int(rng.integers(4, 13))
+    segments = int(rng.integers(4, 15))
     u = np.concatenate([[0.04, head_at / 2, head_at], np.linspace(head_at, 1.0, segments + 1)[1:]])
     root = body.joint("root", centre(u[2]))
     head_points = centre(u[2::-1])
@@ -51,7 +57,26 @@ def fish(rng: np.random.Generator) -> Body:
         jaw = body.joint("jaw", body.positions[root] - Y * height * 0.4, root)
         tip = body.joint("jaw_end", body.positions[nose] - Y * height * 0.15 - Z * 0.02, jaw)
         body.lump(jaw, tip, width * 0.6, height * 0.3)
+    if rng.random() < BARBELS:
+        _barbels(body, rng, body.names.index("head"), centre(0.06), width, height)
+    if rng.random() < EYEBALLS:
+        at = centre(head_at * 0.45)
+        radius = height * thickness(head_at * 0.45) * rng.uniform(0.15, 0.25)
+        eyeballs(body, body.names.index("head"), at, [1.0, 0.35, 0.15], radius)
     return body
+
+
+def _barbels(body: Body, rng, head: int, snout, width: float, height: float) -> None:
+    """A pair of thin whisker-like barbels of 2-3 joints and an end hanging from the snout."""
+    count = int(rng.integers(2, 4))
+    length = height * rng.uniform(0.8, 2.0)
+    with body.feature("barbels"):
+        for side in (1, -1):
+            base = snout + mirror([width * 0.3, -height * 0.2, 0], side)
+            heading = mirror(unit([0.6, -0.8, rng.uniform(-0.6, 0.2)]), side)
+            points = curve_points(rng, base, heading, length, count, rng.uniform(-60, 60), 10)
+            names = chain_names(side_name(side, "barbel"), count + 1)
+            body.chain(head, points, np.full(count + 1, THIN), names, connect=False)
 
 
 def _fins(body: Body, rng, spine: list[int], centre, thickness, width: float, height: float) -> None:

@@ -125,7 +125,43 @@ class Cylinder(_Oriented):
         return float(2 * np.pi * r * (2 * half + r))
 
 
-Primitive = RoundCone | Ellipsoid | Box | Cylinder
+@dataclass(frozen=True)
+class Slab:
+    """A triangle a-b-c thickened by `radius` on both sides (a wing membrane, a cape panel)."""
+
+    a: np.ndarray
+    b: np.ndarray
+    c: np.ndarray
+    radius: float
+
+    def sdf(self, p: np.ndarray) -> np.ndarray:
+        a, b, c = self.a, self.b, self.c
+        normal = np.cross(b - a, a - c)
+        # inside the prism over the triangle the nearest point is on its plane, else on an edge
+        edges = [(a, b), (b, c), (c, a)]
+        inside = sum(np.sign((p - start) @ np.cross(end - start, normal)) for start, end in edges) >= 2
+        to_plane = np.abs((p - a) @ normal) / np.linalg.norm(normal)
+        to_edge = np.min([_to_segment(p, start, end) for start, end in edges], 0)
+        return np.where(inside, to_plane, to_edge) - self.radius
+
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        corners = np.stack([self.a, self.b, self.c])
+        return corners.min(0) - self.radius, corners.max(0) + self.radius
+
+    def area(self) -> float:
+        return float(np.linalg.norm(np.cross(self.b - self.a, self.c - self.a)))  # both faces
+
+    def floored(self, radius: float) -> Slab:
+        return replace(self, radius=max(self.radius, radius))
+
+
+def _to_segment(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    ab = b - a
+    t = np.clip((p - a) @ ab / float(ab @ ab), 0.0, 1.0)
+    return np.linalg.norm(p - a - t[:, None] * ab, axis=1)
+
+
+Primitive = RoundCone | Ellipsoid | Box | Cylinder | Slab
 
 
 def smooth_min(a: np.ndarray, b: np.ndarray, k: float) -> np.ndarray:
@@ -164,16 +200,22 @@ class Union:
         """
         margin = 2 * step + self.blend
         values = np.full(shape, margin)
-        axes = [origin[d] + step * np.arange(shape[d]) for d in range(3)]
         for part in self.parts:
-            low, high = part.bounds()
-            start = np.clip(np.floor((low - margin - origin) / step).astype(int), 0, shape)
-            stop = np.clip(np.ceil((high + margin - origin) / step).astype(int) + 1, 0, shape)
-            if np.any(stop <= start):
-                continue
-            ranges = [axes[d][start[d] : stop[d]] for d in range(3)]
-            points = np.stack(np.meshgrid(*ranges, indexing="ij"), -1).reshape(-1, 3)
-            window = tuple(slice(start[d], stop[d]) for d in range(3))
-            distance = part.sdf(points).reshape(values[window].shape)
-            values[window] = smooth_min(values[window], distance, self.blend)
+            window = on_grid(part, origin, step, shape, margin)
+            if window is not None:
+                values[window[0]] = smooth_min(values[window[0]], window[1], self.blend)
         return values
+
+
+def on_grid(part, origin: np.ndarray, step: float, shape: tuple[int, int, int],
+            margin: float) -> tuple[tuple[slice, ...], np.ndarray] | None:
+    """The block of nodes of the grid `origin + step * (i, j, k)` within `margin` of the part's
+    box, and the part's signed distance on it; None when the block is empty."""
+    low, high = part.bounds()
+    start = np.clip(np.floor((low - margin - origin) / step).astype(int), 0, shape)
+    stop = np.clip(np.ceil((high + margin - origin) / step).astype(int) + 1, 0, shape)
+    if np.any(stop <= start):
+        return None
+    ranges = [origin[d] + step * np.arange(start[d], stop[d]) for d in range(3)]
+    points = np.stack(np.meshgrid(*ranges, indexing="ij"), -1).reshape(-1, 3)
+    return tuple(slice(a, b) for a, b in zip(start, stop)), part.sdf(points).reshape(stop - start)

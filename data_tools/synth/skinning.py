@@ -13,16 +13,19 @@ thickness of the limb:
   restricted softmaxes of neighbouring parts across the smooth seams where they merge.
 
 Articulated objects are rigid: each vertex goes wholly to the joint that moves its nearest part.
+So are rigid items (props, helmets, belts: see `layers`), wholly to the joint that carries them;
+cloth is skinned as the body is, from the body parts under it.
 """
 from __future__ import annotations
 
 import numpy as np
 
 from .bodies import Body
+from .meshing import Solid
 
 TEMPERATURE = 0.35  # softmax temperature, in units of the local radius
 LINEAGE_HOPS = 3  # how far up or down the tree a part's influences may reach
-MIN_WEIGHT = 1e-3  # smaller weights are dropped (shards store non-zeros)
+MIN_WEIGHT = 1e-2  # smaller weights are dropped, as engines prune them (shards store non-zeros)
 MIN_RADIUS_STEPS = 4.0  # the local radius used for temperatures, at least this many voxels
 
 
@@ -47,11 +50,12 @@ def lineage(parents: np.ndarray, hops: int = LINEAGE_HOPS) -> np.ndarray:
     return related
 
 
-def owner_distances(vertices: np.ndarray, parts: list, owners: list[int], num_joints: int) -> np.ndarray:
-    """(V, K) signed distance from each vertex to the parts each joint moves (inf if none)."""
-    distances = np.full((len(vertices), num_joints), np.inf)
-    for part, owner in zip(parts, owners):
-        distances[:, owner] = np.minimum(distances[:, owner], part.sdf(vertices))
+def owner_distances(part_distances: np.ndarray, owners: list[int], num_joints: int) -> np.ndarray:
+    """(V, K) signed distance from each vertex to the parts each joint moves (inf if none),
+    from the distances (P, V) of every part."""
+    distances = np.full((part_distances.shape[1], num_joints), np.inf)
+    for owner in np.unique(owners):
+        distances[:, owner] = part_distances[np.asarray(owners) == owner].min(0)
     return distances
 
 
@@ -82,27 +86,33 @@ def bone_distances(vertices: np.ndarray, joints: np.ndarray, parents: np.ndarray
     return distances
 
 
-def skin_weights(vertices: np.ndarray, body: Body, parts: list, step: float) -> np.ndarray:
-    """Skin weights (V, K), rows summing to 1, for `vertices` of `body` meshed from `parts`
-    (the body's parts as meshed, in the same order as `body.owners`) on a grid of `step`."""
+def skin_weights(solid: Solid, body: Body) -> np.ndarray:
+    """Skin weights (V, K), rows summing to 1, for the vertices of `solid`, meshed from `body`."""
     joints = np.asarray(body.positions)
     parents = np.asarray(body.parents)
-    to_parts = owner_distances(vertices, parts, body.owners, len(joints))
+    to_parts = owner_distances(solid.part_distances, body.owners, len(joints))
     if body.rigid:
         weights = np.zeros(to_parts.shape, np.float32)
-        weights[np.arange(len(vertices)), to_parts.argmin(1)] = 1
+        weights[np.arange(len(to_parts)), to_parts.argmin(1)] = 1
         return weights
-    to_bones = bone_distances(vertices, joints, parents, body.owners)
+    to_bones = bone_distances(solid.vertices, joints, parents, body.owners)
     # A limb only a few voxels thick still gets a blend zone a few vertices wide.
-    radius = np.maximum(to_bones.min(1, keepdims=True), MIN_RADIUS_STEPS * step)
+    radius = np.maximum(to_bones.min(1, keepdims=True), MIN_RADIUS_STEPS * solid.step)
     temperature = TEMPERATURE * radius
     part_share = softmin(to_parts, temperature)
     related = lineage(parents)
+    rigid = np.zeros(len(to_parts), bool)
     weights = np.zeros(to_bones.shape)
+    for layer, item in enumerate(solid.layers.items, 1):
+        if item.owner is not None:  # rigid: wholly on the joint that carries it
+            rows = solid.labels == layer
+            rigid |= rows
+            weights[rows, item.owner] = 1
     for owner in np.unique(body.owners):
-        rows = np.flatnonzero(part_share[:, owner] >= MIN_WEIGHT)
-        masked = np.where(related[owner], to_bones[rows], np.inf)
-        weights[rows] += part_share[rows, owner, None] * softmin(masked, temperature[rows])
+        rows = np.flatnonzero((part_share[:, owner] >= MIN_WEIGHT) & ~rigid)
+        kin = np.flatnonzero(related[owner])  # the softmax outside the lineage is zero
+        block = np.ix_(rows, kin)
+        weights[block] += part_share[rows, owner, None] * softmin(to_bones[block], temperature[rows])
     return sparsified(weights)
 
 
