@@ -82,3 +82,23 @@ def tiny_model_dir(tmp_path_factory) -> Path:
     folder = tmp_path_factory.mktemp("model")
     save_model(RigAnything.from_preset("tiny", sampling_steps=5), folder)
     return folder
+
+
+def pytest_sessionfinish(session, exitstatus):
+    session.config.stash[_EXIT_STATUS] = int(exitstatus)
+
+
+@pytest.hookimpl(trylast=True)
+def pytest_unconfigure(config):
+    """Once a test has used bpy (the [blender] extra), leave without the C++ exit handlers: bpy
+    4.5's can deadlock (a file-closing thread's condition variable), hanging the run after its
+    summary."""
+    import sys
+
+    if "bpy" in sys.modules and _EXIT_STATUS in config.stash:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(config.stash[_EXIT_STATUS])
+
+
+_EXIT_STATUS = pytest.StashKey[int]()
