@@ -18,7 +18,10 @@ from .model_helpers import random_batch
 
 
 def test_presets_and_overrides():
-    assert set(PRESETS) == {"paper", "small", "tiny"}
+    assert set(PRESETS) == {"paper", "small", "base", "tiny"}
+    base = RigAnythingConfig.from_preset("base")  # `small` scaled up, its heads and settings kept
+    assert (base.num_points, base.width, base.depth, base.heads) == (256, 256, 6, 8)
+    assert base.joint_pointer and base.diffusion_target == PRESETS["small"].diffusion_target
     paper = RigAnythingConfig.from_preset("paper")
     assert (paper.depth, paper.width, paper.heads, paper.mlp_hidden) == (12, 1024, 16, 4096)
     assert (paper.num_points, paper.max_joints) == (1024, 64)
