@@ -4,6 +4,8 @@ from __future__ import annotations
 import lightning as L
 from lightning.pytorch.utilities import rank_zero_only
 
+from rig_lightning.preemption import SIGNALS
+
 SHOWN = (  # (logged key, printed label) of the validation summary line
     ("val/loss", "loss"),
     ("val/cd_j2j", "CD-J2J"),
@@ -24,7 +26,7 @@ class PrintValidationMetrics(L.Callback):
 
     @rank_zero_only
     def on_validation_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
-        if trainer.sanity_checking:
+        if trainer.sanity_checking or SIGNALS.pending:  # a pass cut short by a signal logs nothing
             return
         metrics = trainer.callback_metrics
         shown = [f"{label} {float(metrics[key]):.4f}" for key, label in SHOWN if key in metrics]

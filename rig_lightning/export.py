@@ -207,7 +207,8 @@ def export(ckpt: Path, out: Path, overwrite: bool = False, dtype: str = "float32
         raise ModelError(f"{ckpt}: the weights do not fit the network config ({error})") from None
     tensors = save_model(model, out, dtype, source=ckpt.name)
     (out / CARD_FILE).write_text(model_card(checkpoint, ckpt, config, tensors, dtype))
-    print(f"exported {ckpt} -> {out} ({WEIGHTS_FILE}, {CONFIG_FILE}, {CARD_FILE})")
+    print(f"exported {ckpt} (run {run_folder(ckpt)}, step {checkpoint.get('global_step', '?')}) -> {out} "
+          f"({WEIGHTS_FILE}, {CONFIG_FILE}, {CARD_FILE})")
     return 0
 
 
@@ -223,6 +224,12 @@ def _plain(value):
     if dataclasses.is_dataclass(value):
         return dataclasses.asdict(value)
     return value
+
+
+def run_folder(ckpt: Path) -> Path:
+    """The run a checkpoint belongs to: its `default_root_dir` (a fit refuses to start afresh in
+    a folder that holds another run's checkpoints, so it holds one run)."""
+    return ckpt.parent.parent if ckpt.parent.name == "checkpoints" else ckpt.parent
 
 
 def run_log(ckpt: Path) -> Path | None:
@@ -263,7 +270,8 @@ def model_card(checkpoint: dict, ckpt: Path, config: RigAnythingConfig, tensors:
     lines = [
         "# RigAnything model (rig_lightning)",
         "",
-        f"Exported from `{ckpt.name}` on {datetime.now(timezone.utc):%Y-%m-%d %H:%M} UTC by `rig-lightning export`.",
+        f"Exported from `{ckpt.name}` of the run in `{run_folder(ckpt)}` on "
+        f"{datetime.now(timezone.utc):%Y-%m-%d %H:%M} UTC by `rig-lightning export`.",
         f"Weights: {'EMA (EMAWeightAveraging)' if _is_ema(checkpoint) else 'live (no weight averaging in the run)'}, "
         f"stored as {dtype}, {parameters / 1e6:.2f} M parameters.",
         f"Training: {checkpoint.get('global_step', '?')} optimizer steps, epoch {checkpoint.get('epoch', '?')}, "

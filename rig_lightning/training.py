@@ -9,23 +9,30 @@ from __future__ import annotations
 
 import io
 import math
+import warnings
+import zlib
 from pathlib import Path
 
 import lightning as L
 import numpy as np
 import torch
-from lightning.pytorch.trainer.states import TrainerFn
+from lightning.pytorch.callbacks import Timer
+from lightning.pytorch.trainer.states import RunningStage, TrainerFn
+from lightning.pytorch.utilities.warnings import PossibleUserWarning
 from PIL import Image
 from torch import nn
 from torchmetrics import MeanMetric
 
 from rig_lightning.metrics import ConnectivityMetrics, SkeletonMetrics, SkinningMetrics, functional
 from rig_lightning.model import RigAnything, RigAnythingConfig
+from rig_lightning.preemption import SIGNALS
 from rig_lightning.viz import figure_to_png, skeleton_figure
 
 NETWORK_INPUTS = ("points", "normals", "joints", "parents", "num_joints", "skin")
 STAGES = ("val", "test")
 LOSS_TERMS = ("joint", "pointer", "connect", "skinning")  # the terms RigAnything.forward returns
+# Lightning advises sync_dist=True for every epoch-level value under DDP; ours are synced already
+warnings.filterwarnings("ignore", ".*when logging on epoch level in distributed setting", PossibleUserWarning)
 
 
 def unpad(batch: dict, index: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -56,6 +63,23 @@ def adamw(network: nn.Module, lr: float, weight_decay: float, betas: tuple[float
          {"params": [p for p in params if p.ndim < 2], "weight_decay": 0.0}],
         lr=lr, betas=betas, fused=fused or None,
     )
+
+
+def schedule_of(trainer: L.Trainer, module: RigLightningModule) -> dict:
+    """What ends a fit and shapes its learning rate: the trainer's `max_steps`, `max_epochs` and
+    `max_time` (seconds, None: no limit) and the module's `warmup_steps` and `min_lr_ratio`. Every
+    checkpoint keeps it (`checkpoint["schedule"]`); `rig-lightning fit --ckpt_path` compares."""
+    timer = next((callback for callback in trainer.callbacks if isinstance(callback, Timer)), None)
+    remaining = None if timer is None else timer.time_remaining(RunningStage.TRAINING)
+    max_time = None if remaining is None else round(remaining + timer.time_elapsed(RunningStage.TRAINING))
+    return {"max_steps": trainer.max_steps, "max_epochs": trainer.max_epochs, "max_time": max_time,
+            "warmup_steps": module.hparams.warmup_steps, "min_lr_ratio": module.hparams.min_lr_ratio}
+
+
+def batch_seed(keys: list[str]) -> int:
+    """A seed that depends only on the shapes of a batch: an evaluation loss draws the same
+    diffusion noise in every run and on any number of ranks."""
+    return zlib.crc32("\n".join(keys).encode())
 
 
 def check_loss_weights(weights: dict[str, float]) -> None:
@@ -100,7 +124,10 @@ class RigLightningModule(L.LightningModule):
         self.save_hyperparameters()
         check_loss_weights(loss_weights or {})
         self.network = RigAnything(network)
+        # Every rank computes every metric at every epoch end, synced over the ranks: sum states
+        # that a rank without a batch syncs too, so the collectives match on every rank.
         self.metrics = nn.ModuleDict()
+        self.loss_means = nn.ModuleDict()
         for stage in STAGES:
             self.metrics[f"{stage}_skeleton"] = SkeletonMetrics()
             self.metrics[f"{stage}_connectivity"] = ConnectivityMetrics()
@@ -109,6 +136,8 @@ class RigLightningModule(L.LightningModule):
             self.metrics[f"{stage}_random_cd_j2j"] = MeanMetric()
             # |generated joints - GT joints| per shape: does it stop at the right length?
             self.metrics[f"{stage}_joint_count_error"] = MeanMetric()
+            for name in ("loss", *LOSS_TERMS):  # under teacher forcing, weighted by batch size
+                self.loss_means[f"{stage}_{name}"] = MeanMetric()
         self._generated_shapes = 0
         self._picture: tuple | None = None
         self._pending_rng_states: dict | None = None  # from a checkpoint, put back at epoch start
@@ -121,6 +150,10 @@ class RigLightningModule(L.LightningModule):
         weights = self.hparams.loss_weights or {}
         losses["loss"] = sum(weights.get(k, 1.0) * v for k, v in losses.items() if k != "loss")
         return losses
+
+    def _loss_names(self) -> list[str]:
+        """The terms the network returns (the pointer's only with a joint pointer), and `loss`."""
+        return ["loss", *(term for term in LOSS_TERMS if term != "pointer" or self.network.pointer is not None)]
 
     def training_step(self, batch: dict, batch_idx: int) -> torch.Tensor:
         losses = self._losses(batch)
@@ -135,7 +168,7 @@ class RigLightningModule(L.LightningModule):
         mixed = str(self.trainer.precision).endswith("-mixed")
         optimizer = adamw(self.network, self.hparams.lr, self.hparams.weight_decay, self.hparams.betas,
                           fused=not mixed)
-        total = self.trainer.estimated_stepping_batches
+        total = self.trainer.estimated_stepping_batches  # a resume may not change it unasked (cli.py)
         schedule = torch.optim.lr_scheduler.LambdaLR(
             optimizer,
             lambda step: warmup_cosine(step, self.hparams.warmup_steps, total, self.hparams.min_lr_ratio),
@@ -160,6 +193,7 @@ class RigLightningModule(L.LightningModule):
 
     def on_save_checkpoint(self, checkpoint: dict) -> None:
         checkpoint["rng_states"] = self._rng_states()
+        checkpoint["schedule"] = schedule_of(self.trainer, self)
 
     def on_load_checkpoint(self, checkpoint: dict) -> None:
         # only when resuming a fit: loading weights for inference must not reseed the caller
@@ -189,9 +223,15 @@ class RigLightningModule(L.LightningModule):
         self._evaluate(batch, "test")
 
     def _evaluate(self, batch: dict, stage: str) -> None:
-        losses = self._losses(batch)
         size = len(batch["points"])
-        self.log_dict({f"{stage}/{k}": v for k, v in losses.items()}, batch_size=size, sync_dist=True)
+        if size == 0:  # what a rank that ran out of batches gets while others have some
+            return
+        cuda = [self.device.index or 0] if self.device.type == "cuda" else []
+        with torch.random.fork_rng(devices=cuda):  # training's random stream is left as it was
+            torch.manual_seed(batch_seed(batch["__key__"]))
+            losses = self._losses(batch)
+        for name in self._loss_names():
+            self.loss_means[f"{stage}_{name}"].update(losses[name].detach(), size)
         count = min(size, self.hparams.generation_shapes - self._generated_shapes)
         if count > 0:
             self._score_generation({k: v[:count] for k, v in batch.items()}, stage)
@@ -237,20 +277,25 @@ class RigLightningModule(L.LightningModule):
         self._log_metrics("test")
 
     def _log_metrics(self, stage: str) -> None:
-        values = {}
-        for name in ("skeleton", "connectivity", "skinning"):
-            metric = self.metrics[f"{stage}_{name}"]
-            # every class reports num_shapes; the skeleton's (with num_invalid) is the one kept
-            values.update({k: v for k, v in metric.compute().items() if name == "skeleton" or k != "num_shapes"})
+        """Compute (synced over the ranks), log and reset the stage's metrics; every rank makes
+        the same calls in the same order, whatever it saw."""
+        losses = {name: self.loss_means[f"{stage}_{name}"] for name in self._loss_names()}
+        scores = {name: self.metrics[f"{stage}_{name}"] for name in
+                  ("skeleton", "connectivity", "skinning", "random_cd_j2j", "joint_count_error")}
+        if not SIGNALS.pending:  # else a signal ended the pass on every rank: partial, not logged
+            values = {name: float(mean.compute()) for name, mean in losses.items()}
+            for name, metric in scores.items():
+                computed = metric.compute()
+                if isinstance(computed, dict):  # every class reports num_shapes; the skeleton's is kept
+                    values.update({k: v for k, v in computed.items() if name == "skeleton" or k != "num_shapes"})
+                else:
+                    values[name] = float(computed)
+            self.log_dict({f"{stage}/{k}": float(v) for k, v in values.items()}, sync_dist=False)
+        for metric in [*losses.values(), *scores.values()]:
             metric.reset()
-        for name in ("random_cd_j2j", "joint_count_error"):
-            mean = self.metrics[f"{stage}_{name}"]
-            values[name] = float(mean.compute())
-            mean.reset()
-        self.log_dict({f"{stage}/{k}": float(v) for k, v in values.items()}, sync_dist=False)
 
     def _log_picture(self, stage: str) -> None:
-        if not self.hparams.picture_shapes:
+        if not self.hparams.picture_shapes or SIGNALS.pending:
             return
         wandb_loggers = [logger for logger in self.loggers if hasattr(logger, "log_image")]
         # trainer.log_dir is a broadcast under DDP: every rank asks, or rank 0 waits forever

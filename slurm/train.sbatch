@@ -8,9 +8,9 @@
 #   CPU-only nodes:    sbatch --ntasks-per-node=2 --cpus-per-task=1 slurm/train.sbatch CONFIG \
 #                        --trainer.accelerator=cpu --trainer.strategy=ddp --trainer.precision=32-true
 # Preemption: SLURM sends SIGUSR1 to the tasks 90 s before the time limit (or on
-# `scancel --signal=USR1 JOBID`); after the current step every rank saves hpc_ckpt_N.ckpt into
-# the run folder, rank 0 requeues the job, and the requeued job (same job id, hence same run
-# folder) resumes from it.
+# `scancel --signal=USR1 JOBID`); after the current step (or validation batch) every rank saves
+# hpc_ckpt_N.ckpt into the run folder, rank 0 requeues the job, and the requeued job (same job id,
+# hence same run folder) resumes from it (rig_lightning/preemption.py).
 # Environment: RUN_DIR (default runs/slurm/JOBNAME-JOBID) is the trainer's default_root_dir;
 # PYTHON (default python) is the interpreter srun starts.
 #SBATCH --job-name=rig_lightning
@@ -42,13 +42,15 @@ fi
 echo "job ${SLURM_JOB_ID} (restart ${SLURM_RESTART_COUNT:-0}) on ${SLURM_JOB_NODELIST}:" \
   "${SLURM_NNODES} nodes x ${SLURM_NTASKS_PER_NODE} tasks, run folder ${run_dir}"
 resume=()
-if [ "${SLURM_RESTART_COUNT:-0}" -gt 0 ] && compgen -G "${run_dir}/hpc_ckpt_*.ckpt" >/dev/null; then
-  # a requeued job resumes from its preemption checkpoint, even if the submission named a --ckpt_path
-  resume=(--ckpt_path=hpc)
+if [ "${SLURM_RESTART_COUNT:-0}" -gt 0 ]; then
+  # a requeued job goes on from its own newest checkpoint, even if the submission named a
+  # --ckpt_path: the preemption checkpoint, or last.ckpt when requeued without one (a node failure)
+  newest=$(ls -t "${run_dir}"/hpc_ckpt_*.ckpt "${run_dir}/checkpoints/last.ckpt" 2>/dev/null | head -n 1 || true)
+  if [ -n "${newest}" ]; then
+    resume=(--ckpt_path="${newest}")
+  fi
 fi
 # Ours come last: SLURMEnvironment needs the allocation's values, whatever the configs say.
-# SlurmPreemption saves the hpc checkpoint at a step all ranks agree on (rig_lightning/preemption.py).
 srun --kill-on-bad-exit=1 "${PYTHON:-python}" -m rig_lightning fit --config "$config" "$@" \
   --trainer.num_nodes="${SLURM_NNODES}" --trainer.devices="${SLURM_NTASKS_PER_NODE}" \
-  --trainer.default_root_dir="${run_dir}" --trainer.callbacks+=rig_lightning.preemption.SlurmPreemption \
-  "${resume[@]}"
+  --trainer.default_root_dir="${run_dir}" "${resume[@]}"

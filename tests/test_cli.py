@@ -1,7 +1,9 @@
-"""`rig-lightning fit ...`: bad configs fail at once, the quickstart runs end to end, W&B offline."""
+"""`rig-lightning fit ...`: bad configs fail at once, the quickstart runs end to end, a run folder
+holds one run and a resume keeps its budget, W&B offline."""
 from __future__ import annotations
 
 import csv
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -9,7 +11,8 @@ from pathlib import Path
 import pytest
 import torch
 
-from rig_lightning.cli import RigLightningCLI, cli_main
+from rig_lightning.cli import RigLightningCLI, _flag, cli_main
+from rig_lightning.training import warmup_cosine
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -110,3 +113,49 @@ def test_wandb_logger_runs_offline_under_the_slurm_job_id(tmp_path, tiny_fit_arg
     [run] = (tmp_path / "wandb").glob("offline-run-*")
     assert run.name.endswith("-4242")  # a requeued job (same SLURM_JOB_ID) resumes this run
     assert list(run.glob("files/media/images/val/skeletons_*.png"))  # the picture of the epoch
+
+
+@pytest.fixture(scope="module")
+def used_run(tmp_path_factory, tiny_fit_args) -> Path:
+    """A run folder after a 2-step fit (one validation, its checkpoints)."""
+    torch.set_num_threads(1)
+    run = tmp_path_factory.mktemp("used_run")
+    cli_main(["fit", *tiny_fit_args(run, 2)])
+    return run
+
+
+def test_a_new_fit_into_a_used_run_folder_is_refused(used_run, tiny_fit_args, capsys):
+    before = sorted(p.name for p in (used_run / "checkpoints").iterdir())
+    message = parser_error(["fit", *tiny_fit_args(used_run, 2)], capsys)
+    assert f"{used_run / 'checkpoints' / 'best-step=2.ckpt'}" in message and "last.ckpt" in message
+    assert "Resume that run with --ckpt_path last" in message and "--trainer.default_root_dir=PATH" in message
+    assert sorted(p.name for p in (used_run / "checkpoints").iterdir()) == before
+
+
+def test_export_names_the_run_and_step_it_exports(used_run, tmp_path, capsys):
+    from rig_lightning.__main__ import main
+
+    assert main(["export", "--ckpt", str(used_run / "checkpoints" / "last.ckpt"), "--out", str(tmp_path)]) == 0
+    assert f"(run {used_run}, step 2) -> {tmp_path}" in capsys.readouterr().out
+    assert f"of the run in `{used_run}`" in (tmp_path / "README.md").read_text()
+
+
+def test_a_resume_with_another_budget_is_refused_unless_asked_for(used_run, tiny_fit_args, tmp_path, capsys):
+    message = parser_error(["fit", *tiny_fit_args(used_run, 4), "--ckpt_path", "last"], capsys)
+    assert "last.ckpt was trained with --trainer.max_steps=2; this command has --trainer.max_steps=4" in message
+    assert "--change_budget=true" in message
+    # asked for: the run goes on to 4 steps, its learning rate on the schedule of 4 steps
+    # (2 warmup steps: a 2-step schedule would have stayed at lr, a 4-step one ends at its floor)
+    run = tmp_path / "run"
+    shutil.copytree(used_run, run)
+    cli = cli_main(["fit", *tiny_fit_args(run, 4), "--ckpt_path", "last", "--change_budget=true"])
+    hp, scheduler = cli.model.hparams, cli.trainer.lr_scheduler_configs[0].scheduler
+    assert cli.trainer.global_step == 4
+    assert scheduler.get_last_lr()[0] == pytest.approx(hp.lr * warmup_cosine(4, hp.warmup_steps, 4, hp.min_lr_ratio))
+    assert warmup_cosine(4, hp.warmup_steps, 2, hp.min_lr_ratio) != warmup_cosine(4, hp.warmup_steps, 4, hp.min_lr_ratio)
+
+
+def test_a_budget_is_named_as_it_is_typed():
+    assert _flag("max_time", 3 * 86400 + 3723) == "--trainer.max_time=03:01:02:03"
+    assert _flag("max_time", None) == "--trainer.max_time=null"
+    assert _flag("warmup_steps", 100) == "--model.warmup_steps=100"

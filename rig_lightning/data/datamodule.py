@@ -7,16 +7,18 @@ from __future__ import annotations
 import logging
 import os
 from collections import Counter
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 
 import lightning as L
 import torch
 from lightning.pytorch.callbacks import Callback
+from lightning.pytorch.strategies import Strategy
 from torch.utils.data import DataLoader
 
 from rig_lightning.data.examples import ExampleConfig, SiblingOrder
 from rig_lightning.data.sources import resolve_datasets
-from rig_lightning.data.streams import REASONS, EvalStream, TrainStream
+from rig_lightning.data.streams import REASONS, EvalStream, TrainStream, ignore_run_signals
+from rig_lightning.preemption import SIGNALS
 
 log = logging.getLogger(__name__)
 
@@ -53,6 +55,32 @@ class EpochLoader(DataLoader):
         self.dataset.set_epoch(self.passes if epoch is None else epoch)
         self.passes += 1
         return super().__iter__()
+
+
+class EvalLoader(DataLoader):
+    """A DataLoader over an `EvalStream` that gives every rank the same number of batches.
+
+    Before each batch the ranks agree, in one all-reduce (`preemption.SIGNALS.agree`), whether any
+    of them still has one; a rank that has run out yields empty batches (`EvalStream.empty_batch`)
+    until none has. So every rank makes the same calls (DDP's forward, the metrics' syncs) and none
+    waits forever for another. The same all-reduce shares the ranks' signal notes: when they agree
+    to stop or save the run, the pass ends on every rank at the same batch. `strategy_fn` gives the
+    trainer's strategy (None: one process, nothing to agree with).
+    """
+
+    def __init__(self, dataset: EvalStream, strategy_fn: Callable[[], Strategy | None], **kwargs):
+        super().__init__(dataset, batch_size=None, **kwargs)
+        self.strategy_fn = strategy_fn
+
+    def __iter__(self) -> Iterator[dict]:
+        strategy, batches = self.strategy_fn(), super().__iter__()
+        batch: dict | None = {}
+        while True:
+            batch = None if batch is None else next(batches, None)  # once run out, out for good
+            [more] = SIGNALS.agree(strategy, batch is not None)
+            if not more or SIGNALS.pending:
+                return
+            yield self.dataset.empty_batch() if batch is None else batch
 
 
 class RigDataModule(L.LightningDataModule):
@@ -148,11 +176,6 @@ class RigDataModule(L.LightningDataModule):
         if train and not self.resampled and min(map(len, train)) < world_size:
             raise ValueError(f"resampled=False needs at least one shard per rank ({world_size}) in every "
                              f"train dataset; the smallest has {min(map(len, train))}")
-        for split in ("val", "test"):
-            shards = sum(map(len, self.datasets.get(split, [])))
-            if 0 < shards < world_size:
-                log.warning("%s data: %d shards for %d ranks; some ranks will see no %s sample",
-                            split, shards, world_size, split)
 
     def _publish_rank(self) -> None:
         # WebDataset's split_by_node reads RANK / WORLD_SIZE; Lightning sets neither, and workers
@@ -179,8 +202,12 @@ class RigDataModule(L.LightningDataModule):
     def _current_epoch(self) -> int | None:
         return None if self.trainer is None else self.trainer.current_epoch
 
+    def _strategy(self) -> Strategy | None:
+        return self.trainer.strategy if isinstance(self.trainer, L.Trainer) else None
+
     def _loader_kwargs(self) -> dict:
-        return {"num_workers": self.num_workers, "pin_memory": torch.cuda.is_available()}
+        return {"num_workers": self.num_workers, "pin_memory": torch.cuda.is_available(),
+                "worker_init_fn": ignore_run_signals}
 
     def _resolved(self, split: str) -> list[list[str]]:
         if split not in self.datasets:
@@ -203,10 +230,12 @@ class RigDataModule(L.LightningDataModule):
         )
         return EpochLoader(stream, epoch_fn=self._current_epoch, **self._loader_kwargs())
 
-    def _eval_dataloader(self, split: str) -> DataLoader | list:
+    def _eval_dataloader(self, split: str, agree: bool = True) -> DataLoader | list:
         if self.specs[split] is None:
             return []  # Lightning skips the loop
         stream = EvalStream(split, self._resolved(split), self.eval_config, self.batch_size, self.seed)
+        if agree:
+            return EvalLoader(stream, self._strategy, **self._loader_kwargs())
         return DataLoader(stream, batch_size=None, **self._loader_kwargs())
 
     def val_dataloader(self) -> DataLoader | list:
@@ -216,7 +245,7 @@ class RigDataModule(L.LightningDataModule):
         return self._eval_dataloader("test")
 
     def predict_dataloader(self) -> DataLoader | list:
-        return self._eval_dataloader("test")
+        return self._eval_dataloader("test", agree=False)  # no collective per batch: uneven is fine
 
     # -- skip counts ------------------------------------------------------------------------
 

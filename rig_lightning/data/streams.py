@@ -2,8 +2,8 @@
 (every sample once, in a fixed order).
 
 Both are `IterableDataset`s that build their pipeline inside each DataLoader worker from
-WebDataset stages (`split_by_node`, `split_by_worker`, `tarfile_samples`, `shuffle`) and batch
-there, so a DataLoader over them uses `batch_size=None`. Rank and world size come from the
+WebDataset stages (`split_by_node`, `split_by_worker`, `tarfile_samples`, `shuffle`; evaluation
+splits by sample where shards are fewer than ranks or workers) and batch there, so a DataLoader over them uses `batch_size=None`. Rank and world size come from the
 `RANK` / `WORLD_SIZE` environment (WebDataset's convention; `RigDataModule.setup` sets them from
 the trainer, because spawned workers have no process group to ask).
 
@@ -17,6 +17,7 @@ from __future__ import annotations
 import logging
 import multiprocessing
 import random
+import signal
 from collections import Counter
 from collections.abc import Iterator
 
@@ -216,16 +217,37 @@ class TrainStream(_Stream):
 class EvalStream(_Stream):
     """Every sample of the shards exactly once across all ranks and workers, unaugmented.
 
-    Shards are split by node, then by worker (so the count of shards should be at least ranks x
-    workers for balance); each example is drawn from a generator seeded by (seed, key), so it is
-    the same whatever the number of ranks and workers, and the order is fixed too.
+    With at least as many shards as ranks, each rank reads its own shards (`split_by_node`'s
+    share), and with at least as many of those as workers, each worker its own. Where shards are
+    fewer, the ranks (or a rank's workers) all read the same shards and keep every n-th sample, so
+    one shard and 8 ranks still give every rank an eighth of the samples; only the kept samples
+    are decoded. Each example is drawn from a generator seeded by (seed, key), so it is the same
+    whatever the number of ranks and workers, and the order is fixed too.
     """
 
+    def _share(self) -> tuple[list[str], int, int]:
+        """This worker's shards and its part of their samples: those at positions `index` mod
+        `count` of the samples it reads."""
+        rank, world_size, worker, num_workers = wds.utils.pytorch_worker_info()
+        urls = [url for urls in self.datasets for url in urls]
+        count, index = 1, 0
+        if len(urls) >= world_size:
+            urls = urls[rank::world_size]
+        else:
+            count, index = world_size, rank
+        if count == 1 and len(urls) >= num_workers:
+            urls = urls[worker::num_workers]
+        else:
+            count, index = count * num_workers, index * num_workers + worker
+        return urls, count, index
+
     def __iter__(self) -> Iterator[dict]:
-        urls = ({"url": url} for urls in self.datasets for url in urls)
-        mine = (shard["url"] for shard in wds.split_by_worker(wds.split_by_node(urls)))
-        samples = tarfile_samples(self.skips.track(mine), handler=self.skips.shard_error)
-        examples = self._examples(samples, lambda key: key_generator(self.seed, key))
+        urls, count, index = self._share()
+        # a shard that several workers read is reported by the first of them only
+        handler = self.skips.shard_error if index == 0 else (lambda error: True)
+        samples = tarfile_samples(self.skips.track(iter(urls)), handler=handler)
+        mine = (sample for position, sample in enumerate(samples) if position % count == index)
+        examples = self._examples(mine, lambda key: key_generator(self.seed, key))
         # A batch is sent only once the next one has started (or the stream has ended), so the
         # last batch also carries the skips counted after its last example.
         held, batch = None, []
@@ -241,3 +263,25 @@ class EvalStream(_Stream):
         leftover = self.skips.take()
         if leftover:  # only when this worker had no example at all
             log.warning("%s data: a worker with no valid sample skipped %s", self.split, leftover)
+
+    def empty_batch(self) -> dict:
+        """A batch of no shape in `collate`'s layout: what a rank that has run out of batches
+        yields while another rank still has one (`datamodule.EvalLoader`)."""
+        points = self.config.num_points
+        blank = Example("", np.zeros((points, 3), np.float32), np.zeros((points, 3), np.float32),
+                        np.zeros((1, 3), np.float32), np.full(1, -1), np.zeros((points, 1), np.float32),
+                        np.zeros(1, np.float32), np.zeros(1, np.int64), 1.0)
+        return {name: value[:0] for name, value in collate([blank], self.config.max_joints).items()}
+
+
+def ignore_run_signals(worker_id: int) -> None:
+    """DataLoader `worker_init_fn`: the signals that stop or save a run are the main process's.
+
+    Ctrl-C reaches every process of the terminal's group and SLURM signals every process of its
+    tasks; a worker ended by one (SIGUSR1 ends a process by default) fails its main process's next
+    batch at a point no other rank shares. SIGTERM keeps its default: it is how the main process
+    (and multiprocessing at exit) ends a worker.
+    """
+    for signum in (signal.SIGINT, signal.SIGUSR1, signal.SIGUSR2):
+        signal.signal(signum, signal.SIG_IGN)
+    signal.set_wakeup_fd(-1)  # a forked worker must not write into the parent's signal watchdog

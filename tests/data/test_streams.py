@@ -180,3 +180,49 @@ def test_nothing_readable_is_an_error_not_a_hang(tmp_path, caplog):
     module = module_for_rank(0, 1, train=str(tmp_path / "train-000000.tar"), num_workers=0, batches_per_epoch=1)
     with caplog.at_level(logging.ERROR), pytest.raises(DataError, match="skips in a row"):
         next(iter(module.train_dataloader()))
+
+
+def one_shard(path, count: int) -> list[str]:
+    """A validation shard of `count` chain assets; their keys."""
+    samples = [encode_sample(chain_asset(index)) for index in range(count)]
+    write_shard(path, samples)
+    return [sample["__key__"] for sample in samples]
+
+
+@pytest.mark.parametrize("world_size, num_workers", [(2, 2), (8, 0), (3, 1)])
+def test_fewer_shards_than_ranks_split_the_samples(tmp_path, world_size, num_workers):
+    keys = one_shard(tmp_path / "val-000000.tar", 5)
+    seen = {}
+    for rank in range(world_size):
+        module = module_for_rank(rank, world_size, "validate", val=str(tmp_path), num_workers=num_workers)
+        seen[rank] = keys_of(batches(module, module.val_dataloader()))
+    assert sorted(key for rank_keys in seen.values() for key in rank_keys) == sorted(keys)  # each once
+    slots = world_size * max(num_workers, 1)
+    # every rank (and worker) keeps every n-th sample: rank r's are slots r * workers + w
+    for rank, rank_keys in seen.items():
+        mine = {keys[i] for i in range(len(keys)) if i % slots // max(num_workers, 1) == rank}
+        assert set(rank_keys) == mine
+
+
+def test_a_shard_read_by_several_ranks_is_reported_once(tmp_path, caplog):
+    one_shard(tmp_path / "val-000000.tar", 2)
+    (tmp_path / "val-000001.tar").write_bytes(b"not a tar archive")
+    counts = Counter()
+    with caplog.at_level(logging.WARNING):
+        for rank in range(3):  # 2 shards for 3 ranks: all read both
+            module = module_for_rank(rank, 3, "validate", val=str(tmp_path / "val-*.tar"), num_workers=0)
+            batches(module, module.val_dataloader())
+            counts.update(module.skipped)
+    assert counts == {"val/bad_shards": 1}
+    assert caplog.text.count("unreadable shard") == 1
+
+
+def test_an_empty_batch_has_the_layout_of_a_real_one(dataset):
+    directory, _ = dataset
+    module = module_for_rank(0, 1, "validate", val=str(directory))
+    loader = module.val_dataloader()
+    real, empty = batches(module, loader)[0], loader.dataset.empty_batch()
+    assert empty.keys() == real.keys() and empty["__key__"] == []
+    for name, tensor in real.items():
+        if name != "__key__":
+            assert empty[name].shape == (0, *tensor.shape[1:]) and empty[name].dtype == tensor.dtype, name

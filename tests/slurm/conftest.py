@@ -1,7 +1,9 @@
 """Fixtures of the SLURM tests: a private single-node Slurm cluster, started once per module."""
 from __future__ import annotations
 
+import os
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -17,6 +19,8 @@ def slurm_cluster(tmp_path_factory) -> LocalSlurmCluster:
                     "apt-get install slurmctld slurmd slurm-client munge")
     cluster = LocalSlurmCluster(tmp_path_factory.mktemp("slurm"))
     cluster.env["PYTHON"] = sys.executable  # the interpreter train.sbatch's srun starts
+    tests = str(Path(__file__).resolve().parents[1])  # for --trainer.callbacks+=probes.SlowValidation
+    cluster.env["PYTHONPATH"] = os.pathsep.join(filter(None, [tests, os.environ.get("PYTHONPATH")]))
     try:
         cluster.start()
         yield cluster

@@ -1,5 +1,6 @@
 """slurm/train.sbatch on a real (private, single-node) Slurm cluster: a 2-task DDP fit on gloo,
-then the preemption path: SIGUSR1 -> hpc_ckpt_1.ckpt -> requeue -> the job resumes from it."""
+then the preemption path with one validation shard for the two tasks: SIGUSR1 while both are
+validating -> hpc_ckpt_1.ckpt -> requeue -> the job resumes from it."""
 from __future__ import annotations
 
 import csv
@@ -21,13 +22,21 @@ def sbatch_options(workdir: Path) -> list[str]:
     return ["--ntasks-per-node=2", "--cpus-per-task=1", f"--chdir={workdir}", f"--output={workdir / 'job.out'}"]
 
 
-def fit_args(shards: Path, workdir: Path, steps: int) -> list[str]:
+def fit_args(shards: Path, workdir: Path, steps: int, validate_every: int | None = None) -> list[str]:
     """train.sbatch's CONFIG and overrides: the quickstart made tiny, `steps` steps of DDP on gloo,
-    no validation, a CSV row per step under workdir/logs/quickstart/version_N."""
+    a CSV row per step under workdir/logs/quickstart/version_N. Without `validate_every`, no
+    validation; with it, a validation of one shard of 8 shapes every that many steps, in batches of
+    one, the first one of each job slowed down by `probes.SlowValidation`."""
+    if validate_every is None:
+        data = ["--data.val=null", "--data.batch_size=2", f"--data.batches_per_epoch={steps}"]
+    else:
+        data = [f"--data.val={shards}/train-000000.tar", "--data.batch_size=1",
+                f"--data.batches_per_epoch={validate_every}", "--model.generation_shapes=2",
+                "--model.picture_shapes=0", "--model.network.sampling_steps=5",
+                "--trainer.callbacks+=probes.SlowValidation"]
     return [
         str(REPO / "configs" / "quickstart.yaml"), "--model", str(REPO / "configs" / "model" / "tiny.yaml"),
-        f"--data.train={shards}", "--data.val=null", "--data.test=null",
-        "--data.batch_size=2", "--data.num_workers=0", f"--data.batches_per_epoch={steps}",
+        f"--data.train={shards}", "--data.test=null", *data, "--data.num_workers=0",
         f"--trainer.max_steps={steps}", "--trainer.accelerator=cpu", "--trainer.strategy=ddp",
         "--trainer.precision=32-true", "--trainer.enable_progress_bar=false", "--trainer.log_every_n_steps=1",
         f"--trainer.logger.init_args.save_dir={workdir / 'logs'}",
@@ -87,36 +96,44 @@ def test_sbatch_runs_a_two_task_ddp_fit(two_step_job):
     assert trainer["default_root_dir"] == f"runs/slurm/rig_lightning-{job}"
 
 
-@pytest.mark.timeout(420)
-def test_sigusr1_writes_hpc_checkpoint_and_the_requeued_job_resumes_from_it(
+@pytest.mark.timeout(600)
+def test_sigusr1_while_validating_writes_hpc_checkpoint_and_the_requeued_job_resumes_from_it(
         slurm_cluster, synthetic_shards, two_step_job, tmp_path):
-    steps = 40
-    # the job continues the 2-step job; once requeued it must take its own hpc checkpoint instead
-    # (Lightning alone would restore the submitted --ckpt_path again: train.sbatch adds ckpt_path=hpc)
+    steps = 10  # from step 2, epochs of 4: a validation at step 6 (signalled) and at step 10
+    # the job continues the 2-step job (to a longer budget, on purpose); once requeued it must take
+    # its own hpc checkpoint instead (train.sbatch adds that --ckpt_path)
     earlier = run_dir(two_step_job[0], two_step_job[1]) / "checkpoints" / "last.ckpt"
     job = slurm_cluster.run("sbatch", "--parsable", *sbatch_options(tmp_path), str(SBATCH),
-                            *fit_args(synthetic_shards, tmp_path, steps), f"--ckpt_path={earlier}").stdout.strip()
-    first = version_dir(tmp_path, 0)
-    slurm_cluster.wait_for(lambda: len(csv_rows(first / "metrics.csv")) >= 2, 180, "the first training steps")
+                            *fit_args(synthetic_shards, tmp_path, steps, validate_every=4),
+                            f"--ckpt_path={earlier}", "--change_budget=true").stdout.strip()
+    folder = run_dir(tmp_path, job)
+    markers = [folder / f"validating{rank}" for rank in (0, 1)]
+    slurm_cluster.wait_for(lambda: all(marker.exists() for marker in markers), 300, "both tasks to validate")
     # as SLURM does 90 s before the time limit (--signal=SIGUSR1@90): to the tasks, not the batch shell
     slurm_cluster.run("scancel", "--signal=USR1", job)
     # the checkpoint is written before the requeue: once the job is pending, the file is complete
     slurm_cluster.wait_for(lambda: job_fields(slurm_cluster, job)["JobState"] == "PENDING", 120,
                            "the job to be requeued")
-    hpc = run_dir(tmp_path, job) / "hpc_ckpt_1.ckpt"
+    hpc = folder / "hpc_ckpt_1.ckpt"
     saved = global_step(hpc)
-    assert 2 < saved < steps
+    first = csv_rows(version_dir(tmp_path, 0) / "metrics.csv")
+    # saved inside the validation: at the step that validation began, which logged nothing
+    assert saved == 1 + max(int(row["step"]) for row in first if row.get("train/loss"))
+    assert 2 < saved < steps and not [row for row in first if row.get("val/loss")]
+    assert not (folder / "checkpoints").exists()  # no checkpoint of the cut validation
     # a requeued job may start only ~2 minutes later; let it start now
     slurm_cluster.run("scontrol", "update", f"JobId={job}", "StartTime=now")
     slurm_cluster.wait_for(lambda: job_fields(slurm_cluster, job)["JobState"] not in ("PENDING", "RUNNING",
                                                                                       "COMPLETING"),
-                           240, "the requeued job to finish")
+                           300, "the requeued job to finish")
     fields = job_fields(slurm_cluster, job)
     log = (tmp_path / "job.out").read_text()
     assert (fields["JobState"], fields["ExitCode"], fields["Restarts"]) == ("COMPLETED", "0:0", "1"), log
     assert f"Restored all states from the checkpoint at {earlier}" in log
     assert f"Saved {hpc.relative_to(tmp_path)} and requeued SLURM job {job}" in log
     assert f"Restored all states from the checkpoint at {hpc.relative_to(tmp_path)}" in log
-    # the resumed run trained only the steps that were left, and ended at max_steps
-    assert len(csv_rows(version_dir(tmp_path, 1) / "metrics.csv")) == steps - saved
-    assert global_step(run_dir(tmp_path, job) / "checkpoints" / "last.ckpt") == steps
+    # the resumed run trained only the steps that were left, validated, and ended at max_steps
+    resumed = csv_rows(version_dir(tmp_path, 1) / "metrics.csv")
+    assert len([row for row in resumed if row.get("train/loss")]) == steps - saved
+    assert [row for row in resumed if row.get("val/loss")]
+    assert global_step(folder / "checkpoints" / "last.ckpt") == steps
