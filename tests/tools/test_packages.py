@@ -171,3 +171,13 @@ def test_written_sample_carries_provenance(tmp_path, monkeypatch):
     assert asset.license == "licence of pkg" and asset.source == "pkg/art/meshes/person.pmd"
     assert asset.extra["package_version"] == "2.0"
     np.testing.assert_allclose(np.ptp(asset.vertices, axis=0).max(), 1.0, atol=1e-6)  # metric frame
+
+
+def test_command_lists_the_catalogue_and_rejects_unknown_packages(tmp_path, capsys):
+    from data_tools.__main__ import main
+
+    assert main(["packages", "--list"]) == 0
+    listed = capsys.readouterr().out
+    assert all(package.name in listed for package in PACKAGES)
+    assert main(["packages", "--package", "no-such-package", "--out", str(tmp_path)]) == 2
+    assert "unknown package 'no-such-package'" in capsys.readouterr().err
