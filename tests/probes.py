@@ -66,6 +66,7 @@ class SlowValidation(L.Callback):
         if self.active:
             self.slowed = True
             marker = Path(trainer.default_root_dir) / f"validating{trainer.global_rank}"
+            marker.parent.mkdir(parents=True, exist_ok=True)  # before the run's first checkpoint
             marker.write_text(str(os.getpid()))
 
     def on_validation_batch_start(self, trainer, pl_module, batch, batch_idx, dataloader_idx=0):

@@ -99,7 +99,7 @@ def test_sbatch_runs_a_two_task_ddp_fit(two_step_job):
 @pytest.mark.timeout(600)
 def test_sigusr1_while_validating_writes_hpc_checkpoint_and_the_requeued_job_resumes_from_it(
         slurm_cluster, synthetic_shards, two_step_job, tmp_path):
-    steps = 10  # from step 2, epochs of 4: a validation at step 6 (signalled) and at step 10
+    steps = 10  # from step 2 on, a validation every 4 steps: the first one is signalled
     # the job continues the 2-step job (to a longer budget, on purpose); once requeued it must take
     # its own hpc checkpoint instead (train.sbatch adds that --ckpt_path)
     earlier = run_dir(two_step_job[0], two_step_job[1]) / "checkpoints" / "last.ckpt"
