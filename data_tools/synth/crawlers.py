@@ -155,7 +155,7 @@ def serpent(rng: np.random.Generator) -> Body:
     hood, snake_horns, tongue = (rng.random() < p for p in (HOOD if pose != "slither" else 0.0, SNAKE_HORNS, TONGUE))
     extras = 5 + 8 * snake_horns + 4 * tongue  # root, head, its end, jaw and its end; the most horns take; tongue
     segments = min(int(rng.integers(8, 56)), MAX_JOINTS - extras)
-    radius = rng.uniform(0.015, 0.03 if pose == "coiled" else 0.045)  # thin enough to wind a full turn
+    radius = rng.uniform(0.02, 0.03 if pose == "coiled" else 0.045)  # coiled: thin enough to wind a full turn
     s = np.linspace(0, 1, segments + 1)
     if pose == "coiled":
         points = _coil(s, radius * rng.uniform(2.3, 2.8), radius * rng.uniform(1.5, 2.5))

@@ -9,12 +9,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from .bodies import Body, bent_points, chain_names, curve_points, mirror, side_name, sphere, tapered, unit
+from .bodies import Body, bent_points, chain_names, curve_points, mirror, side_name, tapered, unit
 from .layers import Prop
-from .sdf import RoundCone, Slab
+from .sdf import Bulge, RoundCone, Slab
 
 THIN = 1e-4  # radius of a thin part before the mesher thickens it to what the grid resolves
-EYE_VOXELS = 2.6  # eyeballs are meshed at least this many voxels in radius, so they stay round
+EYE_VOXELS = 2.2  # eyeballs are meshed at least this many voxels in radius, so they stay round
 
 
 def horns(body: Body, rng, head: int, centre, offset, direction, length: float, radius: float) -> None:
@@ -98,10 +98,13 @@ def cape(body: Body, rng, parent: int, top, down, back, width: float, length: fl
 
 
 def eyeballs(body: Body, head: int, centre, direction, radius: float) -> None:
-    """A pair of separate eyeballs bulging from the head of joint `head`: each on the ray from
-    `centre` along `direction` (the left one; the right one mirrored about `centre`)."""
-    spheres = []
+    """A pair of separate eyeballs carried by joint `head`, bulging from the body where the ray
+    from `centre` along `direction` leaves it (the left one; the right one mirrored about
+    `centre`), clear of the smooth blend, so that no other part (an ear, a jaw) covers them and
+    the cut back from the body takes only a cap off them."""
+    balls = []
     for side in (1, -1):
-        heading = mirror(direction, side)
-        spheres.append(sphere(body.surface([head], centre, heading) + heading * radius * 0.7, radius))
-    body.wear(Prop("eyeballs", head, tuple(spheres), min_voxels=EYE_VOXELS))
+        heading = unit(mirror(direction, side))
+        surface = body.surface(range(len(body.names)), centre, heading) + heading * body.blend * 0.25
+        balls.append(Bulge(surface, heading, radius))
+    body.wear(Prop("eyeballs", head, tuple(balls), min_voxels=EYE_VOXELS))

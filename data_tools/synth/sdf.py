@@ -161,7 +161,32 @@ def _to_segment(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.linalg.norm(p - a - t[:, None] * ab, axis=1)
 
 
-Primitive = RoundCone | Ellipsoid | Box | Cylinder | Slab
+@dataclass(frozen=True)
+class Bulge:
+    """A ball of `radius` resting on the surface point `anchor`, its centre one radius out along
+    the unit `normal`: it keeps resting there when thickened (an eyeball)."""
+
+    anchor: np.ndarray
+    normal: np.ndarray
+    radius: float
+
+    def centre(self) -> np.ndarray:
+        return self.anchor + self.normal * self.radius
+
+    def sdf(self, p: np.ndarray) -> np.ndarray:
+        return np.linalg.norm(p - self.centre(), axis=1) - self.radius
+
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.centre() - self.radius, self.centre() + self.radius
+
+    def area(self) -> float:
+        return float(4 * np.pi * self.radius**2)
+
+    def floored(self, radius: float) -> Bulge:
+        return replace(self, radius=max(self.radius, radius))
+
+
+Primitive = RoundCone | Ellipsoid | Box | Cylinder | Slab | Bulge
 
 
 def smooth_min(a: np.ndarray, b: np.ndarray, k: float) -> np.ndarray:
