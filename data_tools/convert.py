@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 import trimesh
+from tqdm import tqdm
 
 from rig_lightning.io.mesh import RENORMALIZE_TOLERANCE, RiggedMesh, RigFileError
 from rig_lightning.io.readers import FORMATS, format_of, read_rigged
@@ -344,11 +345,14 @@ def run_convert(
     out = Path(out)
     entries, taken = [], set()
     with DatasetWriter(out, shard_size=shard_size) as writer:
-        for candidate in find_inputs([Path(p) for p in inputs]):
+        candidates = find_inputs([Path(p) for p in inputs])
+        # on stderr, and only on a terminal (disable=None): logs and pipes get the drop lines alone
+        progress = tqdm(candidates, desc="convert", unit="asset", file=sys.stderr, disable=None)
+        for candidate in progress:
             try:
                 asset, entry = convert_one(candidate, rules)
             except Exception as error:  # a bug, not bad input: show it, report it, convert the rest
-                traceback.print_exc()
+                tqdm.write(traceback.format_exc(), file=sys.stderr, end="")
                 asset, entry = None, {
                     "input": str(candidate.path),
                     "source": candidate.source,
@@ -357,7 +361,7 @@ def run_convert(
                     "reason": f"internal error (a bug): {type(error).__name__}: {error}",
                 }
             if asset is None:
-                print(f"{entry['input']}: {entry['reason']}", file=sys.stderr)
+                tqdm.write(f"{entry['input']}: {entry['reason']}", file=sys.stderr)  # above the bar
             else:
                 asset.key = _unique_key(candidate.path, taken)
                 entry.update(key=asset.key, split=writer.write(asset))

@@ -2,10 +2,12 @@
 from __future__ import annotations
 
 import json
+import sys
 from collections import Counter, defaultdict
 from pathlib import Path
 
 import numpy as np
+from tqdm import tqdm
 from webdataset.shardlists import expand_urls
 
 from rig_lightning.io.shards import SampleError, decode_sample
@@ -48,7 +50,8 @@ def collect_stats(shards: str) -> dict:
     face_counts: list[int] = []
     broken: list[str] = []
     urls = shard_urls(shards)
-    for url in urls:
+    # one step per shard (its sample count is known only once read); on a terminal only, as in convert
+    for url in tqdm(urls, desc="stats", unit="shard", file=sys.stderr, disable=None):
         dataset = wds.WebDataset(url, shardshuffle=False, empty_check=False, handler=wds.reraise_exception)
         try:
             for sample in dataset:

@@ -1,6 +1,8 @@
 """`rig-data convert` (data_tools/convert.py): a folder of good and bad files, the report, the shards."""
 
+import io
 import json
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -207,6 +209,26 @@ def test_drops_are_printed_to_stderr(tmp_path, capsys):
     err = capsys.readouterr().err.splitlines()
     assert len(err) == 1 and err[0].startswith(f"{tmp_path / 'broken.glb'}: not a readable glTF/GLB file")
     assert [e["status"] for e in report["assets"]] == ["dropped", "kept"]
+
+
+class Terminal(io.StringIO):
+    """A stderr that says it is a terminal, where tqdm draws its bar."""
+
+    def isatty(self) -> bool:
+        return True
+
+
+def test_a_terminal_gets_a_progress_bar_and_whole_drop_lines(tmp_path, monkeypatch):
+    (tmp_path / "broken.glb").write_bytes(b"nope")
+    write_pair(tmp_path / "obj" / "1.obj", tmp_path / "rig_info" / "1.txt", *creature())
+    monkeypatch.setattr(sys, "stderr", Terminal())
+    report = run_convert([tmp_path], tmp_path / "out")
+    text = sys.stderr.getvalue()
+    assert "convert: 100%" in text and "| 2/2 [" in text  # the total is the number of inputs found
+    lines = [part.split("\r")[-1] for part in text.split("\n")]  # what the terminal shows
+    assert any(line.startswith(f"{tmp_path / 'broken.glb'}: not a readable glTF/GLB file") for line in lines)
+    assert [e["status"] for e in report["assets"]] == ["dropped", "kept"]
+    assert len(read_shards(tmp_path / "out")) == 1
 
 
 def test_shards_hold_the_same_rigs_in_the_metric_frame(converted):

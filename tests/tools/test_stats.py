@@ -1,7 +1,9 @@
 """`rig-data stats` (data_tools.stats): counts against hand-made shards, broken shards reported."""
 from __future__ import annotations
 
+import io
 import json
+import sys
 
 import numpy as np
 import pytest
@@ -98,3 +100,23 @@ def test_broken_shards_and_samples_are_reported_not_fatal(shards, tmp_path, caps
     assert broken[3] == f"{shards / 'missing.tar'}: unreadable shard (No such file or directory)"
     assert capsys.readouterr().err.count("skipped: ") == 4
     assert (out / "categories.png").is_file() and (out / "joint_counts.png").is_file()
+
+
+class Terminal(io.StringIO):
+    """A stderr that says it is a terminal, where tqdm draws its bar."""
+
+    def isatty(self) -> bool:
+        return True
+
+
+def test_a_terminal_gets_a_progress_bar_over_the_shards(shards, monkeypatch):
+    monkeypatch.setattr(sys, "stderr", Terminal())
+    stats = collect_stats(str(shards / "part-{a,b}.tar"))
+    text = sys.stderr.getvalue()
+    assert "stats: 100%" in text and "| 2/2 [" in text
+    assert stats["num_samples"] == 6 and stats["categories"] == {"humanoid": 3, "marine": 1, "serpent": 2}
+
+
+def test_no_bar_when_stderr_is_not_a_terminal(shards, capsys):
+    collect_stats(str(shards / "part-{a,b}.tar"))
+    assert capsys.readouterr().err == ""
