@@ -9,6 +9,8 @@ from pathlib import Path
 
 import lightning as L
 
+from rig_lightning.preemption import SIGNALS
+
 
 class RankProbe(L.Callback):
     """Writes what one rank did to `<default_root_dir>/rank<R>.json` at the end of fit or test:
@@ -54,21 +56,35 @@ class RankProbe(L.Callback):
 
 
 class SlowValidation(L.Callback):
-    """Sleeps 2 s before every validation batch of the first validation after training began,
-    and first writes `<default_root_dir>/validating<R>` with the rank's process id, so that a test
-    can send a signal while every rank is inside validation."""
+    """Holds every batch of the run folder's first validation after training began for `hold_s`
+    seconds, or until this rank got a stop or requeue signal, and first writes
+    `<default_root_dir>/validating<R>` with the rank's process id, so that a test can send a signal
+    while every rank is inside validation. A requeued job (same run folder) is not held."""
+
+    hold_s = 2.0
 
     def __init__(self) -> None:
-        self.slowed = False
+        self.active = False
 
     def on_validation_start(self, trainer, pl_module):
-        self.active = not trainer.sanity_checking and not self.slowed
+        marker = Path(trainer.default_root_dir) / f"validating{trainer.global_rank}"
+        self.active = not trainer.sanity_checking and not marker.exists()
         if self.active:
-            self.slowed = True
-            marker = Path(trainer.default_root_dir) / f"validating{trainer.global_rank}"
             marker.parent.mkdir(parents=True, exist_ok=True)  # before the run's first checkpoint
             marker.write_text(str(os.getpid()))
 
     def on_validation_batch_start(self, trainer, pl_module, batch, batch_idx, dataloader_idx=0):
-        if self.active:
-            time.sleep(2.0)
+        deadline = time.monotonic() + self.hold_s
+        while self.active and time.monotonic() < deadline:
+            if SIGNALS.noted_stop or SIGNALS.noted_save:
+                return
+            time.sleep(0.05)
+
+
+class SignalledValidation(SlowValidation):
+    """`SlowValidation` that holds each batch until this rank's signal (at most 10 minutes), so that
+    the validation cannot end before the signal however loaded the machine is: for Slurm, which
+    signals every task (a signal to one rank of `SlowValidation` reaches the others through the
+    ranks' agreement, which waits for the held rank)."""
+
+    hold_s = 600.0

@@ -19,8 +19,11 @@ def slurm_cluster(tmp_path_factory) -> LocalSlurmCluster:
                     "apt-get install slurmctld slurmd slurm-client munge")
     cluster = LocalSlurmCluster(tmp_path_factory.mktemp("slurm"))
     cluster.env["PYTHON"] = sys.executable  # the interpreter train.sbatch's srun starts
-    tests = str(Path(__file__).resolve().parents[1])  # for --trainer.callbacks+=probes.SlowValidation
-    cluster.env["PYTHONPATH"] = os.pathsep.join(filter(None, [tests, os.environ.get("PYTHONPATH")]))
+    # tests/ for --trainer.callbacks+=probes.NAME; the checkout's root, so that the jobs run this
+    # checkout's rig_lightning even where another one is the installed (editable) package
+    tests = Path(__file__).resolve().parents[1]
+    paths = [str(tests), str(tests.parent), os.environ.get("PYTHONPATH")]
+    cluster.env["PYTHONPATH"] = os.pathsep.join(filter(None, paths))
     try:
         cluster.start()
         yield cluster

@@ -4,7 +4,7 @@ validating -> hpc_ckpt_1.ckpt -> requeue -> the job resumes from it."""
 from __future__ import annotations
 
 import csv
-import re
+import time
 from pathlib import Path
 
 import pytest
@@ -26,14 +26,14 @@ def fit_args(shards: Path, workdir: Path, steps: int, validate_every: int | None
     """train.sbatch's CONFIG and overrides: the quickstart made tiny, `steps` steps of DDP on gloo,
     a CSV row per step under workdir/logs/quickstart/version_N. Without `validate_every`, no
     validation; with it, a validation of one shard of 8 shapes every that many steps, in batches of
-    one, the first one of each job slowed down by `probes.SlowValidation`."""
+    one, the run folder's first one held until the tasks' signal by `probes.SignalledValidation`."""
     if validate_every is None:
         data = ["--data.val=null", "--data.batch_size=2", f"--data.batches_per_epoch={steps}"]
     else:
         data = [f"--data.val={shards}/train-000000.tar", "--data.batch_size=1",
                 f"--data.batches_per_epoch={validate_every}", "--model.generation_shapes=2",
                 "--model.picture_shapes=0", "--model.network.sampling_steps=5",
-                "--trainer.callbacks+=probes.SlowValidation"]
+                "--trainer.callbacks+=probes.SignalledValidation"]
     return [
         str(REPO / "configs" / "quickstart.yaml"), "--model", str(REPO / "configs" / "model" / "tiny.yaml"),
         f"--data.train={shards}", "--data.test=null", *data, "--data.num_workers=0",
@@ -71,18 +71,60 @@ def job_fields(cluster, job: str) -> dict[str, str]:
     return dict(field.split("=", 1) for field in shown.split() if "=" in field)
 
 
+ACTIVE = ("PENDING", "CONFIGURING", "RUNNING", "COMPLETING", "REQUEUED")
+STALL_S = 600  # a job that writes nothing to its log or CSV for this long is taken as hung
+LIMIT_S = 1200  # the longest one wait may take (about 3 times a step of this test on 2 loaded cores)
+
+
+def job_output(workdir: Path) -> str:
+    log = workdir / "job.out"
+    return log.read_text() if log.exists() else ""
+
+
+def job_progress(workdir: Path) -> int:
+    """Bytes the job has written to its log and CSV files: grows while it does anything."""
+    files = [workdir / "job.out", *(workdir / "logs").glob("*/version_*/metrics.csv")]
+    return sum(f.stat().st_size for f in files if f.exists())
+
+
+def wait_on_job(cluster, job: str, workdir: Path, condition, what: str) -> None:
+    """Poll `condition()` for as long as the job makes progress, so that the wait adapts to the
+    machine's load: fails, with the job's log, when the job ended first, when its log and CSV files
+    have not grown for STALL_S (a hang), and after LIMIT_S in all."""
+    start = changed = time.monotonic()
+    size = job_progress(workdir)
+    while not condition():
+        state = job_fields(cluster, job)["JobState"]
+        if state not in ACTIVE and not condition():
+            raise AssertionError(f"job {job} ended ({state}) before {what}\n{job_output(workdir)[-4000:]}")
+        now, grown = time.monotonic(), job_progress(workdir)
+        if grown != size:
+            size, changed = grown, now
+        if now - changed > STALL_S or now - start > LIMIT_S:
+            why = f"no new log line for {STALL_S} s" if now - changed > STALL_S else f"over {LIMIT_S} s"
+            raise AssertionError(f"job {job}: {why} waiting for {what}\n{job_output(workdir)[-4000:]}\n"
+                                 f"{cluster.log_tails()}")
+        time.sleep(1.0)
+
+
+def job_ended(cluster, job: str) -> bool:
+    return job_fields(cluster, job)["JobState"] not in ACTIVE
+
+
 @pytest.fixture(scope="module")
 def two_step_job(slurm_cluster, synthetic_shards, tmp_path_factory):
-    """(workdir, job id, job log) of a finished `sbatch --wait` job: 2 steps on 2 DDP tasks."""
+    """(workdir, job id, job log) of a finished job: 2 steps on 2 DDP tasks."""
     workdir = tmp_path_factory.mktemp("two_step_job")
-    done = slurm_cluster.run("sbatch", "--wait", *sbatch_options(workdir), str(SBATCH),
-                             *fit_args(synthetic_shards, workdir, steps=2), timeout=240, check=False)
-    log = (workdir / "job.out").read_text()
-    assert done.returncode == 0, done.stderr + log
-    return workdir, re.search(r"Submitted batch job (\d+)", done.stdout).group(1), log
+    job = slurm_cluster.run("sbatch", "--parsable", *sbatch_options(workdir), str(SBATCH),
+                            *fit_args(synthetic_shards, workdir, steps=2)).stdout.strip()
+    wait_on_job(slurm_cluster, job, workdir, lambda: job_ended(slurm_cluster, job), "the job to end")
+    log = job_output(workdir)
+    fields = job_fields(slurm_cluster, job)
+    assert (fields["JobState"], fields["ExitCode"]) == ("COMPLETED", "0:0"), log
+    return workdir, job, log
 
 
-@pytest.mark.timeout(300)
+@pytest.mark.timeout(LIMIT_S + 600)  # with the module's set-up: data, cluster, job
 def test_sbatch_runs_a_two_task_ddp_fit(two_step_job):
     workdir, job, log = two_step_job
     # both srun tasks joined one process group of two
@@ -96,9 +138,7 @@ def test_sbatch_runs_a_two_task_ddp_fit(two_step_job):
     assert trainer["default_root_dir"] == f"runs/slurm/rig_lightning-{job}"
 
 
-@pytest.mark.skip(reason="fails on a clean clone: both tasks never reach validation within 300 s "
-                         "(measured 2026-12-18 on an idle machine); under repair, see docs/slurm.md")
-@pytest.mark.timeout(600)
+@pytest.mark.timeout(3 * LIMIT_S)
 def test_sigusr1_while_validating_writes_hpc_checkpoint_and_the_requeued_job_resumes_from_it(
         slurm_cluster, synthetic_shards, two_step_job, tmp_path):
     steps = 10  # from step 2 on, a validation every 4 steps: the first one is signalled
@@ -110,12 +150,13 @@ def test_sigusr1_while_validating_writes_hpc_checkpoint_and_the_requeued_job_res
                             f"--ckpt_path={earlier}", "--change_budget=true").stdout.strip()
     folder = run_dir(tmp_path, job)
     markers = [folder / f"validating{rank}" for rank in (0, 1)]
-    slurm_cluster.wait_for(lambda: all(marker.exists() for marker in markers), 300, "both tasks to validate")
+    wait_on_job(slurm_cluster, job, tmp_path, lambda: all(marker.exists() for marker in markers),
+                "both tasks to validate")
     # as SLURM does 90 s before the time limit (--signal=SIGUSR1@90): to the tasks, not the batch shell
     slurm_cluster.run("scancel", "--signal=USR1", job)
     # the checkpoint is written before the requeue: once the job is pending, the file is complete
-    slurm_cluster.wait_for(lambda: job_fields(slurm_cluster, job)["JobState"] == "PENDING", 120,
-                           "the job to be requeued")
+    wait_on_job(slurm_cluster, job, tmp_path, lambda: job_fields(slurm_cluster, job)["JobState"] == "PENDING",
+                "the job to be requeued")
     hpc = folder / "hpc_ckpt_1.ckpt"
     saved = global_step(hpc)
     first = csv_rows(version_dir(tmp_path, 0) / "metrics.csv")
@@ -125,9 +166,8 @@ def test_sigusr1_while_validating_writes_hpc_checkpoint_and_the_requeued_job_res
     assert not (folder / "checkpoints").exists()  # no checkpoint of the cut validation
     # a requeued job may start only ~2 minutes later; let it start now
     slurm_cluster.run("scontrol", "update", f"JobId={job}", "StartTime=now")
-    slurm_cluster.wait_for(lambda: job_fields(slurm_cluster, job)["JobState"] not in ("PENDING", "RUNNING",
-                                                                                      "COMPLETING"),
-                           300, "the requeued job to finish")
+    wait_on_job(slurm_cluster, job, tmp_path, lambda: job_ended(slurm_cluster, job),
+                "the requeued job to finish")
     fields = job_fields(slurm_cluster, job)
     log = (tmp_path / "job.out").read_text()
     assert (fields["JobState"], fields["ExitCode"], fields["Restarts"]) == ("COMPLETED", "0:0", "1"), log
