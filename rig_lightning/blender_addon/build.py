@@ -1,0 +1,49 @@
+"""Write the installable zip of the Blender add-on (docs/blender_addon.md):
+
+    python -m rig_lightning.blender_addon.build rig_lightning_addon.zip
+
+The zip holds one folder, `rig_lightning_addon/` (the module name Blender registers): `addon.py`
+as its `__init__.py` and `job.py`. Entries carry a fixed date, so the same sources give the same zip.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import zipfile
+from pathlib import Path
+
+ADDON_MODULE = "rig_lightning_addon"
+SOURCES = {"addon.py": "__init__.py", "job.py": "job.py"}  # file here -> name in the add-on folder
+ZIP_DATE = (2026, 1, 1, 0, 0, 0)
+
+
+def build_addon_zip(out: Path) -> Path:
+    """Write the add-on zip to `out` (a .zip path; its folder is created) and return `out`."""
+    out = Path(out)
+    if out.suffix.lower() != ".zip":
+        raise ValueError(f"{out}: the add-on file must end in .zip (Blender installs zips)")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    here = Path(__file__).parent
+    with zipfile.ZipFile(out, "w", zipfile.ZIP_DEFLATED) as archive:
+        for source, name in SOURCES.items():
+            entry = zipfile.ZipInfo(f"{ADDON_MODULE}/{name}", ZIP_DATE)
+            entry.compress_type = zipfile.ZIP_DEFLATED
+            archive.writestr(entry, (here / source).read_bytes())
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m rig_lightning.blender_addon.build",
+                                     description="Write the installable zip of the rig_lightning Blender add-on.")
+    parser.add_argument("out", type=Path, help="the zip file to write, e.g. rig_lightning_addon.zip")
+    args = parser.parse_args(argv)
+    try:
+        print(build_addon_zip(args.out))
+    except (ValueError, OSError) as error:
+        print(f"{parser.prog}: {error}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
