@@ -15,8 +15,8 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from rig_lightning.export import generation_of, resolve_model_path
 from rig_lightning.export import load_model as load_model_file
-from rig_lightning.export import resolve_model_path
 from rig_lightning.io.mesh import check_mesh
 from rig_lightning.model import RigAnything
 from rig_lightning.rig import Frame
@@ -42,25 +42,33 @@ class MeshRig:
 
 def load_model(path: str | None = None) -> RigAnything:
     """The network in eval mode on the CPU: from an exported folder or a `.ckpt`, or the model
-    shipped inside the package when `path` is None."""
+    shipped inside the package when `path` is None; its `generation` holds the settings
+    `rig_mesh` samples with by default (`GenerationSettings`)."""
     return load_model_file(resolve_model_path(path))
 
 
-def rig_mesh(vertices, faces, *, model: RigAnything | str | None = None, samples: int = 4,
-             seed: int = 0, max_joints: int | None = None) -> MeshRig:
+def rig_mesh(vertices, faces, *, model: RigAnything | str | None = None, samples: int | None = None,
+             seed: int = 0, max_joints: int | None = None, temperature: float | None = None,
+             pointer_temperature: float | None = None) -> MeshRig:
     """Rig a triangle mesh: (V, 3) vertices and (F, 3) vertex indices (numpy arrays, lists or
     anything array-like, in any units). `model`: a loaded network, a path as for `load_model`,
     or None (the shipped model). `samples` skeletons are generated and the best-scored is kept;
     `seed` makes the result repeatable; `max_joints` caps the joints (default: the model's
-    limit). Raises RigFileError (a bad mesh) or ValueError (bad settings)."""
+    limit). `samples`, `temperature` and `pointer_temperature` default to the model's generation
+    settings (`load_model`; a model without them: 4 samples at temperature 1.0). Raises
+    RigFileError (a bad mesh) or ValueError (bad settings)."""
     vertices = np.asarray(vertices, np.float32)
     faces = np.asarray(faces, np.int64)
     check_mesh(vertices, faces, "mesh")
     network = model if isinstance(model, RigAnything) else load_model(model)
+    generation = generation_of(network).overridden(temperature, pointer_temperature, samples, RigOptions.samples)
     limit = network.config.max_joints
-    options = RigOptions(samples=samples, seed=seed, max_joints=limit if max_joints is None else max_joints)
-    if samples < 1 or not 1 <= options.max_joints:
-        raise ValueError(f"need samples >= 1 and max_joints >= 1; got {samples} and {max_joints}")
+    options = RigOptions(samples=generation.num_samples, seed=seed, temperature=generation.temperature,
+                         pointer_temperature=generation.pointer_temperature,
+                         max_joints=limit if max_joints is None else max_joints)
+    temperatures = [t for t in (options.temperature, options.pointer_temperature) if t is not None]
+    if options.samples < 1 or options.max_joints < 1 or min(temperatures) < 0:
+        raise ValueError(f"need samples >= 1, max_joints >= 1 and temperatures >= 0; got {options}")
     frame = Frame.of(vertices)
     unit = frame.to_unit(vertices)
     with torch.inference_mode():

@@ -29,7 +29,7 @@ import torch
 from torchmetrics import MeanMetric
 
 from rig_lightning.data import DataError, EvalStream, ExampleConfig, resolve_datasets
-from rig_lightning.export import load_model, resolve_model_path
+from rig_lightning.export import ModelError, generation_of, load_model, resolve_model_path
 from rig_lightning.metrics import ConnectivityMetrics, SkeletonMetrics, SkinningMetrics
 from rig_lightning.model import RigAnything, Skeleton
 from rig_lightning.rigging import skin_vertices, vertex_normals
@@ -66,6 +66,7 @@ class EvalOptions:
     samples: int = 1
     seed: int = 0
     temperature: float = 1.0
+    pointer_temperature: float | None = None  # None: `temperature`
     max_joints: int | None = None
     skin_threshold: float = 0.5
 
@@ -105,7 +106,8 @@ class Evaluation:
         model, options = self.model, self.options
         predicted = model.generate(
             batch["points"], batch["normals"], max_joints=options.max_joints or model.config.max_joints,
-            temperature=options.temperature, num_samples=options.samples, generator=generator,
+            temperature=options.temperature, pointer_temperature=options.pointer_temperature,
+            num_samples=options.samples, generator=generator,
         )
         gt_joints, gt_parents, tolerance = zip(*(unpad(batch, i) for i in range(len(predicted))))
         for skeleton, joints in zip(predicted, gt_joints):
@@ -159,8 +161,9 @@ def _json_safe(metrics: dict[str, float]) -> dict[str, float | None]:
     return {k: None if isinstance(v, float) and math.isnan(v) else v for k, v in metrics.items()}
 
 
-def evaluate(data: str, out: Path, model: str | None = None, samples: int = 1, seed: int = 0,
-             temperature: float = 1.0, max_joints: int | None = None, split: str = "test",
+def evaluate(data: str, out: Path, model: str | None = None, samples: int | None = None, seed: int = 0,
+             temperature: float | None = None, pointer_temperature: float | None = None,
+             max_joints: int | None = None, split: str = "test",
              batch_size: int = 8, gallery: int = 4, skin_threshold: float = 0.5) -> int:
     """Run generation and skinning on every sample of SHARDS; write OUT/metrics.json,
     OUT/metrics.md and OUT/gallery.png.
@@ -170,10 +173,12 @@ def evaluate(data: str, out: Path, model: str | None = None, samples: int = 1, s
         out: the output folder (created if needed).
         model: an exported model folder or a .ckpt; default: the model shipped in the package.
         samples: candidate skeletons per shape; the highest `score` (mean log-probability of the
-            model's choices: pointer points, parents, stop) wins.
+            model's choices: pointer points, parents, stop) wins. Default: the model's
+            (generation.json), else 1.
         seed: seeds the point sampling (with each asset's key) and generation (with the batch index).
-        temperature: noise scale of the joint diffusion sampler (and divisor of the joint
-            pointer's logits).
+        temperature: noise scale of the joint diffusion sampler. Default: the model's, else 1.0.
+        pointer_temperature: divisor of the joint pointer's logits (0: its most likely point).
+            Default: the model's, else the temperature.
         max_joints: most generated joints; default: the model's limit.
         split: which split of a dataset folder to read.
         batch_size: shapes generated together.
@@ -184,9 +189,13 @@ def evaluate(data: str, out: Path, model: str | None = None, samples: int = 1, s
     """
     from tqdm import tqdm
 
-    options = EvalOptions(samples, seed, temperature, max_joints, skin_threshold)
+    if samples is not None and samples < 1 or any(t is not None and t < 0 for t in (temperature, pointer_temperature)):
+        raise ModelError("--samples must be at least 1, --temperature and --pointer-temperature at least 0")
     model_path = resolve_model_path(model)
     network = load_model(model_path)
+    generation = generation_of(network).overridden(temperature, pointer_temperature, samples, EvalOptions.samples)
+    options = EvalOptions(generation.num_samples, seed, generation.temperature, generation.pointer_temperature,
+                          max_joints, skin_threshold)
     config = ExampleConfig(network.config.num_points, network.config.max_joints, keep_mesh=True)
     stream = EvalStream(split, resolve_datasets(data, split), config, batch_size, seed)
     evaluation = Evaluation(network, options)

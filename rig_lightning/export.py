@@ -1,16 +1,21 @@
 """`rig-lightning export`: a training checkpoint -> a plain model folder, and `load_model`.
 
-An exported model folder holds three files:
+An exported model folder holds four files:
 
 - `model.safetensors`: the network's weights (`RigAnything.state_dict()`, float32 or float16).
   When the run used Lightning's `EMAWeightAveraging`, the checkpoint's `state_dict` already holds
   the averaged weights (the callback moves the live ones to `current_model_state`), and those are
   the ones exported.
 - `config.json`: `dataclasses.asdict(RigAnythingConfig)`, all that rebuilds the network.
-- `README.md`: a model card (training settings, steps, data, validation metrics).
+- `generation.json`: how validation sampled skeletons during training (`GenerationSettings`:
+  the diffusion noise's and the joint pointer's temperatures, the skeletons per shape), which
+  `rig`, `evaluate` and `rig_mesh` then use unless told otherwise. A folder without it (exported
+  before it existed) samples at temperature 1.0 for both.
+- `README.md`: a model card (training settings, generation, steps, data, validation metrics).
 
 `load_model` reads such a folder (with `rig_lightning.model` and `safetensors` only) or a
-`.ckpt` directly; `shipped_model_dir` is the model inside the installed package.
+`.ckpt` directly (its generation settings are the run's hyper-parameters) and sets the network's
+`generation`; `shipped_model_dir` is the model inside the installed package.
 """
 from __future__ import annotations
 
@@ -18,6 +23,7 @@ import csv
 import dataclasses
 import json
 import math
+from dataclasses import dataclass
 from datetime import datetime, timezone
 from importlib import resources
 from pathlib import Path
@@ -29,12 +35,66 @@ from rig_lightning.model import RigAnything, RigAnythingConfig
 CONFIG_FILE = "config.json"
 WEIGHTS_FILE = "model.safetensors"
 CARD_FILE = "README.md"
+GENERATION_FILE = "generation.json"
 NETWORK_PREFIX = "network."  # RigLightningModule keeps the network as `self.network`
 DTYPES = {"float32": torch.float32, "float16": torch.float16}
 
 
 class ModelError(ValueError):
     """A model path that cannot be loaded or exported; the message names the path."""
+
+
+@dataclass(frozen=True)
+class GenerationSettings:
+    """How skeletons are sampled from a model: its run's validation settings (RigLightningModule's
+    `temperature`, `pointer_temperature`, `num_samples`), so that a command rigs as validation
+    scored. The defaults are a model's without any: temperature 1.0 for both, and `num_samples`
+    None, the command's own count (rig 4, evaluate 1)."""
+
+    temperature: float = 1.0  # scale of the joint diffusion sampler's noise
+    pointer_temperature: float | None = None  # divisor of the joint pointer's logits; None: temperature
+    num_samples: int | None = None  # candidate skeletons per shape, the best-scored kept
+
+    @classmethod
+    def from_dict(cls, values: dict, path: str | Path) -> GenerationSettings:
+        """The settings of `values` (keys not given keep their defaults); raises ModelError
+        naming `path` for an unknown key or a value of the wrong kind."""
+        fields = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(values) - fields)
+        if unknown:
+            raise ModelError(f"{path}: unknown generation settings {unknown}; known: {sorted(fields)}")
+        settings = cls(**values)
+        temperatures = (settings.temperature, settings.pointer_temperature)
+        valid = (isinstance(settings.temperature, (int, float))
+                 and all(t is None or isinstance(t, (int, float)) and t >= 0 for t in temperatures)
+                 and (settings.num_samples is None
+                      or isinstance(settings.num_samples, int) and settings.num_samples >= 1))
+        if not valid:
+            raise ModelError(f"{path}: generation settings need temperatures >= 0 and num_samples >= 1 "
+                             f"(or null), got {values}")
+        return settings
+
+    def overridden(self, temperature: float | None, pointer_temperature: float | None,
+                   num_samples: int | None, default_samples: int) -> GenerationSettings:
+        """These settings with each argument that is not None in its place, and `default_samples`
+        where neither names a count."""
+        if num_samples is None:
+            num_samples = default_samples if self.num_samples is None else self.num_samples
+        return GenerationSettings(self.temperature if temperature is None else temperature,
+                                  self.pointer_temperature if pointer_temperature is None else pointer_temperature,
+                                  num_samples)
+
+
+def generation_of(model: RigAnything) -> GenerationSettings:
+    """The generation settings `load_model` gave `model`; the defaults for a network built in code."""
+    return getattr(model, "generation", GenerationSettings())
+
+
+def checkpoint_generation(checkpoint: dict, path: str | Path) -> GenerationSettings:
+    """The generation settings among a checkpoint's hyper-parameters (those it has)."""
+    hparams = checkpoint.get("hyper_parameters") or {}
+    keys = [f.name for f in dataclasses.fields(GenerationSettings)]
+    return GenerationSettings.from_dict({k: _plain(hparams[k]) for k in keys if k in hparams}, path)
 
 
 def shipped_model_dir() -> Path | None:
@@ -116,13 +176,15 @@ def config_from_dict(values: dict, path: str | Path) -> RigAnythingConfig:
 
 def load_model(path: str | Path) -> RigAnything:
     """A `RigAnything` in eval mode, float32, on the CPU, from an exported folder (config.json +
-    model.safetensors, float32 or float16) or a `.ckpt`. Raises ModelError naming the path."""
+    model.safetensors, float32 or float16, generation.json if there) or a `.ckpt`, with its
+    `generation` (GenerationSettings) set. Raises ModelError naming the path."""
     path = Path(path)
     if path.is_dir():
-        config, state = _read_folder(path)
+        config, state, generation = _read_folder(path)
     elif path.suffix == ".ckpt":
         checkpoint = read_checkpoint(path)
         config, state = network_config(checkpoint, path), network_state(checkpoint, path)
+        generation = checkpoint_generation(checkpoint, path)
     elif not path.exists():
         raise ModelError(f"{path}: no such model folder or checkpoint")
     else:
@@ -133,10 +195,21 @@ def load_model(path: str | Path) -> RigAnything:
         model.load_state_dict(state)
     except RuntimeError as error:
         raise ModelError(f"{path}: the weights do not fit the config ({error})") from None
+    model.generation = generation  # a plain attribute: the state_dict is unchanged
     return model.eval()
 
 
-def _read_folder(folder: Path) -> tuple[RigAnythingConfig, dict[str, torch.Tensor]]:
+def _read_json_object(path: Path) -> dict:
+    try:
+        values = json.loads(path.read_text())
+    except (OSError, ValueError) as error:
+        raise ModelError(f"{path}: not readable JSON ({error})") from None
+    if not isinstance(values, dict):
+        raise ModelError(f"{path}: expected a JSON object")
+    return values
+
+
+def _read_folder(folder: Path) -> tuple[RigAnythingConfig, dict[str, torch.Tensor], GenerationSettings]:
     from safetensors import SafetensorError
     from safetensors.torch import load_file
 
@@ -144,26 +217,26 @@ def _read_folder(folder: Path) -> tuple[RigAnythingConfig, dict[str, torch.Tenso
     for needed in (config_path, weights_path):
         if not needed.is_file():
             raise ModelError(f"{folder}: not an exported model folder (no {needed.name})")
-    try:
-        values = json.loads(config_path.read_text())
-    except (OSError, ValueError) as error:
-        raise ModelError(f"{config_path}: not readable JSON ({error})") from None
-    if not isinstance(values, dict):
-        raise ModelError(f"{config_path}: expected a JSON object of network config fields")
+    values = _read_json_object(config_path)
+    generation_path = folder / GENERATION_FILE
+    generation = (GenerationSettings.from_dict(_read_json_object(generation_path), generation_path)
+                  if generation_path.is_file() else GenerationSettings())
     try:
         state = load_file(weights_path)
     except (OSError, SafetensorError) as error:
         raise ModelError(f"{weights_path}: not a readable safetensors file ({error})") from None
-    return config_from_dict(values, config_path), state
+    return config_from_dict(values, config_path), state, generation
 
 
 # ---------------------------------------------------------------------------------------------
 # Exporting
 
 
-def save_model(model: RigAnything, folder: str | Path, dtype: str = "float32", source: str = "") -> dict:
-    """Write `model` as `folder/model.safetensors` + `folder/config.json` (the folder is created;
-    existing files are replaced). Returns the tensors written."""
+def save_model(model: RigAnything, folder: str | Path, dtype: str = "float32", source: str = "",
+               generation: GenerationSettings | None = None) -> dict:
+    """Write `model` as `folder/model.safetensors` + `folder/config.json`, and `generation` as
+    `folder/generation.json` when given (the folder is created; existing files are replaced).
+    Returns the tensors written."""
     from safetensors.torch import save_file
 
     if dtype not in DTYPES:
@@ -176,12 +249,14 @@ def save_model(model: RigAnything, folder: str | Path, dtype: str = "float32", s
     }
     save_file(tensors, folder / WEIGHTS_FILE, metadata={"format": "pt", "source": source})
     (folder / CONFIG_FILE).write_text(json.dumps(dataclasses.asdict(model.config), indent=2) + "\n")
+    if generation is not None:
+        (folder / GENERATION_FILE).write_text(json.dumps(dataclasses.asdict(generation), indent=2) + "\n")
     return tensors
 
 
 def export(ckpt: Path, out: Path, overwrite: bool = False, dtype: str = "float32") -> int:
     """Export a training checkpoint as a plain model folder (model.safetensors, config.json,
-    README.md); EMA weights when the run used them.
+    generation.json, README.md); EMA weights when the run used them.
 
     Args:
         ckpt: the Lightning checkpoint (`.ckpt`) of a `rig-lightning fit` run.
@@ -205,10 +280,11 @@ def export(ckpt: Path, out: Path, overwrite: bool = False, dtype: str = "float32
         model.load_state_dict(network_state(checkpoint, ckpt))
     except RuntimeError as error:
         raise ModelError(f"{ckpt}: the weights do not fit the network config ({error})") from None
-    tensors = save_model(model, out, dtype, source=ckpt.name)
-    (out / CARD_FILE).write_text(model_card(checkpoint, ckpt, config, tensors, dtype))
+    generation = checkpoint_generation(checkpoint, ckpt)
+    tensors = save_model(model, out, dtype, source=ckpt.name, generation=generation)
+    (out / CARD_FILE).write_text(model_card(checkpoint, ckpt, config, tensors, dtype, generation))
     print(f"exported {ckpt} (run {run_folder(ckpt)}, step {checkpoint.get('global_step', '?')}) -> {out} "
-          f"({WEIGHTS_FILE}, {CONFIG_FILE}, {CARD_FILE})")
+          f"({WEIGHTS_FILE}, {CONFIG_FILE}, {GENERATION_FILE}, {CARD_FILE})")
     return 0
 
 
@@ -234,9 +310,10 @@ def run_folder(ckpt: Path) -> Path:
 
 def run_log(ckpt: Path) -> Path | None:
     """The CSV logger's `metrics.csv` of the run a checkpoint belongs to, if there is one: in the
-    folder above `checkpoints/` or in a `<name>/version_N/` below it (the newest)."""
+    folder above `checkpoints/`, or in a `version_N/` (the configs: the logger's save_dir/name is
+    the run folder) or `<name>/version_N/` below it (the newest)."""
     run = ckpt.resolve().parent.parent
-    logs = [run / "metrics.csv", *run.glob("*/version_*/metrics.csv")]
+    logs = [run / "metrics.csv", *run.glob("version_*/metrics.csv"), *run.glob("*/version_*/metrics.csv")]
     logs = [log for log in logs if log.is_file()]
     return max(logs, key=lambda log: log.stat().st_mtime) if logs else None
 
@@ -260,7 +337,8 @@ def validation_metrics(checkpoint: dict, ckpt: Path) -> dict[str, float]:
     return metrics
 
 
-def model_card(checkpoint: dict, ckpt: Path, config: RigAnythingConfig, tensors: dict, dtype: str) -> str:
+def model_card(checkpoint: dict, ckpt: Path, config: RigAnythingConfig, tensors: dict, dtype: str,
+               generation: GenerationSettings) -> str:
     """The README.md of an exported model: where it came from and how it was trained."""
     parameters = sum(t.numel() for t in tensors.values())
     hparams = {k: _plain(v) for k, v in (checkpoint.get("hyper_parameters") or {}).items()
@@ -284,6 +362,13 @@ def model_card(checkpoint: dict, ckpt: Path, config: RigAnythingConfig, tensors:
         "## Network (config.json)",
         "",
         *_table(dataclasses.asdict(config)),
+        "",
+        "## Generation (generation.json)",
+        "",
+        "What `rig`, `evaluate` and `rig_mesh` sample with unless told otherwise: the run's validation settings "
+        "(num_samples None: the command's own count).",
+        "",
+        *_table(dataclasses.asdict(generation)),
         "",
         "## Training settings",
         "",

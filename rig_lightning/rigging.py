@@ -36,7 +36,7 @@ import numpy as np
 import torch
 
 from rig_lightning.data.sampling import face_areas_normals, sample_surface
-from rig_lightning.export import ModelError, load_model, resolve_model_path
+from rig_lightning.export import ModelError, generation_of, load_model, resolve_model_path
 from rig_lightning.io import blender
 from rig_lightning.io.gltf import unique_names
 from rig_lightning.io.gltf_writer import top_influences, write_gltf
@@ -62,6 +62,7 @@ class RigOptions:
     samples: int = 4
     seed: int = 0
     temperature: float = 1.0
+    pointer_temperature: float | None = None  # None: `temperature`
     max_joints: int = 64
     min_joints: int = 0
     points: int | None = None  # None: the model's config.num_points
@@ -96,7 +97,7 @@ def generate_skeleton(model: RigAnything, vertices: np.ndarray, faces: np.ndarra
     (skeleton,) = model.generate(
         torch.from_numpy(points)[None], torch.from_numpy(normals)[None],
         max_joints=options.max_joints, min_joints=options.min_joints, temperature=options.temperature,
-        num_samples=options.samples, generator=generator,
+        pointer_temperature=options.pointer_temperature, num_samples=options.samples, generator=generator,
     )
     return skeleton, points, normals
 
@@ -265,8 +266,9 @@ def describe_error(path: Path, error: Exception) -> str:
 # The command
 
 
-def rig(inputs: list[str], out: Path, model: str | None = None, samples: int = 4, seed: int = 0,
-        temperature: float = 1.0, max_joints: int = 64, min_joints: int = 0,
+def rig(inputs: list[str], out: Path, model: str | None = None, samples: int | None = None, seed: int = 0,
+        temperature: float | None = None, pointer_temperature: float | None = None,
+        max_joints: int = 64, min_joints: int = 0,
         points: int | None = None, skin_points: int = 2048, format: Literal["glb", "fbx", "all"] = "glb",
         fbx_preset: Literal["blender", "unity", "unreal"] = "blender") -> int:
     """Rig meshes: for each INPUT write OUT/<name>.glb (and/or .fbx), OUT/<name>_rig.txt,
@@ -277,10 +279,11 @@ def rig(inputs: list[str], out: Path, model: str | None = None, samples: int = 4
         out: the output folder (created if needed).
         model: an exported model folder or a .ckpt; default: the model shipped in the package.
         samples: candidate skeletons per mesh; the one with the highest mean log-probability of
-            its choices (`Skeleton.score`) is kept.
+            its choices (`Skeleton.score`) is kept. Default: the model's (generation.json), else 4.
         seed: seeds the surface sampling and the generation of every mesh alike.
-        temperature: noise scale of the joint diffusion sampler (and divisor of the joint
-            pointer's logits).
+        temperature: noise scale of the joint diffusion sampler. Default: the model's, else 1.0.
+        pointer_temperature: divisor of the joint pointer's logits (0: its most likely point).
+            Default: the model's, else the temperature.
         max_joints: most joints per skeleton (capped at the model's limit).
         min_joints: fewest joints per skeleton (the stop is not allowed before).
         points: surface samples fed to the network; default: the model's num_points.
@@ -295,9 +298,10 @@ def rig(inputs: list[str], out: Path, model: str | None = None, samples: int = 4
     """
     from tqdm import tqdm
 
-    options = RigOptions(samples, seed, temperature, max_joints, min_joints, points, skin_points)
-    if samples < 1 or (points is not None and points < 1) or skin_points < 0:
+    if (samples is not None and samples < 1) or (points is not None and points < 1) or skin_points < 0:
         raise ModelError("--samples and --points must be at least 1, --skin-points at least 0")
+    if any(t is not None and t < 0 for t in (temperature, pointer_temperature)):
+        raise ModelError("--temperature and --pointer-temperature must be at least 0")
     if format not in FORMATS or fbx_preset not in blender.FBX_PRESETS:
         raise ModelError(f"--format is one of {', '.join(FORMATS)}, "
                          f"--fbx-preset one of {', '.join(blender.FBX_PRESETS)}")
@@ -306,6 +310,9 @@ def rig(inputs: list[str], out: Path, model: str | None = None, samples: int = 4
         raise ModelError(f"--format {format} writes FBX through Blender, which needs bpy: {blender.INSTALL}")
     model_path = resolve_model_path(model)
     network = load_model(model_path)
+    generation = generation_of(network).overridden(temperature, pointer_temperature, samples, RigOptions.samples)
+    options = RigOptions(generation.num_samples, seed, generation.temperature, generation.pointer_temperature,
+                         max_joints, min_joints, points, skin_points)
     limit = network.config.max_joints
     if not 0 <= min_joints <= max_joints or max_joints < 1 or min_joints > limit:
         raise ModelError(f"need 0 <= --min-joints <= --max-joints, --max-joints >= 1 and --min-joints <= "

@@ -12,7 +12,8 @@ from lightning.pytorch.callbacks import EMAWeightAveraging, ModelCheckpoint
 from rig_lightning.__main__ import main
 from rig_lightning.data import RigDataModule
 from rig_lightning.export import (
-    CONFIG_FILE, WEIGHTS_FILE, ModelError, load_model, read_checkpoint, save_model,
+    CONFIG_FILE, GENERATION_FILE, WEIGHTS_FILE, GenerationSettings, ModelError, load_model, read_checkpoint,
+    save_model,
 )
 from rig_lightning.model import RigAnything, RigAnythingConfig
 from rig_lightning.training import RigLightningModule
@@ -27,7 +28,8 @@ def ema_checkpoint(synthetic_shards, tmp_path_factory):
     weights) a 3-step fit of the tiny network with EMA weight averaging."""
     torch.manual_seed(0)
     network = RigAnythingConfig.from_preset("tiny", sampling_steps=5)
-    module = RigLightningModule(network=network, warmup_steps=1, lr=1e-2)
+    module = RigLightningModule(network=network, warmup_steps=1, lr=1e-2, temperature=0.2,
+                                pointer_temperature=0.6, num_samples=3)
     data = RigDataModule(train=str(synthetic_shards), num_points=64, batch_size=2, num_workers=0,
                          batches_per_epoch=3, pose_probability=0.0)
     folder = tmp_path_factory.mktemp("fit")
@@ -42,7 +44,7 @@ def ema_checkpoint(synthetic_shards, tmp_path_factory):
 def test_export_load_generate_equals_the_checkpoint_network(ema_checkpoint, tmp_path, capsys):
     out = tmp_path / "model"
     assert main(["export", "--ckpt", str(ema_checkpoint), "--out", str(out)]) == 0
-    assert sorted(p.name for p in out.iterdir()) == ["README.md", CONFIG_FILE, WEIGHTS_FILE]
+    assert sorted(p.name for p in out.iterdir()) == ["README.md", CONFIG_FILE, GENERATION_FILE, WEIGHTS_FILE]
 
     exported = load_model(out)
     reference = RigLightningModule.load_from_checkpoint(ema_checkpoint, map_location="cpu", weights_only=False).network.eval()
@@ -56,6 +58,16 @@ def test_export_load_generate_equals_the_checkpoint_network(ema_checkpoint, tmp_
         torch.testing.assert_close(a.joints, b.joints, rtol=0, atol=0)
         assert a.parents.tolist() == b.parents.tolist()
     assert json.loads((out / CONFIG_FILE).read_text()) == asdict(RigAnythingConfig.from_preset("tiny", sampling_steps=5))
+
+
+def test_the_export_carries_the_generation_settings_of_validation(ema_checkpoint, tmp_path):
+    main(["export", "--ckpt", str(ema_checkpoint), "--out", str(tmp_path)])
+    assert json.loads((tmp_path / GENERATION_FILE).read_text()) == {
+        "temperature": 0.2, "pointer_temperature": 0.6, "num_samples": 3}
+    assert load_model(tmp_path).generation == load_model(ema_checkpoint).generation == GenerationSettings(0.2, 0.6, 3)
+    card = (tmp_path / "README.md").read_text()
+    assert "## Generation (generation.json)" in card
+    assert "| `temperature` | 0.2 |" in card and "| `num_samples` | 3 |" in card
 
 
 def test_the_exported_weights_are_the_ema_weights(ema_checkpoint, tmp_path):
@@ -138,12 +150,15 @@ def test_weights_that_do_not_fit_the_config(tmp_path):
         load_model(tmp_path)
 
 
-def test_the_model_card_lists_the_last_validation_row_of_the_run_log(ema_checkpoint, tmp_path):
+# the configs' layout (save_dir runs, name quickstart, default_root_dir runs/quickstart), and
+# the tests' (save_dir = default_root_dir)
+@pytest.mark.parametrize("log_folder", ["version_0", "quickstart/version_0"])
+def test_the_model_card_lists_the_last_validation_row_of_the_run_log(ema_checkpoint, tmp_path, log_folder):
     run = tmp_path / "run"
     (run / "checkpoints").mkdir(parents=True)
     (run / "checkpoints" / "last.ckpt").write_bytes(ema_checkpoint.read_bytes())
-    (run / "quickstart" / "version_0").mkdir(parents=True)
-    (run / "quickstart" / "version_0" / "metrics.csv").write_text(
+    (run / log_folder).mkdir(parents=True)
+    (run / log_folder / "metrics.csv").write_text(
         "epoch,step,train/loss,val/iou,val/cd_j2j\n0,1,8.5,,\n0,2,,0.25,0.125\n0,3,8.1,,\n"
     )
     main(["export", "--ckpt", str(run / "checkpoints" / "last.ckpt"), "--out", str(tmp_path / "model")])

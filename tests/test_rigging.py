@@ -50,7 +50,7 @@ def test_the_glb_holds_the_predicted_rig_and_the_input_mesh(tiny_model_dir, tmp_
     frame = Frame.of(vertices)
     unit = frame.to_unit(vertices)
     with torch.inference_mode():
-        skeleton, points, normals = generate_skeleton(model, unit, faces, RigOptions(2, 7, 1.0, 4, 4))
+        skeleton, points, normals = generate_skeleton(model, unit, faces, RigOptions(samples=2, seed=7, max_joints=4, min_joints=4))
         (dense,) = model.skinning(torch.from_numpy(points)[None], torch.from_numpy(normals)[None], [skeleton],
                                   query=[torch.from_numpy(unit)],
                                   query_normals=[torch.from_numpy(vertex_normals(unit, faces))])
