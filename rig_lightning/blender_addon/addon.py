@@ -75,18 +75,19 @@ def write_obj(obj: bpy.types.Object, depsgraph, path: Path) -> None:
         np.savetxt(file, triangles + 1, fmt="f %d %d %d")
 
 
-def import_rigged(glb: Path, original: bpy.types.Object) -> bpy.types.Object:
-    """Import a rigged GLB next to `original` (hidden then); returns the armature."""
+def import_rigged(glb: Path, name: str) -> bpy.types.Object:
+    """Import the rigged GLB of object `name` (hidden then, unless deleted meanwhile); returns the armature."""
     before = set(bpy.data.objects)
-    # bones point at their child (the GLB has joint positions only); no display-shape objects
-    bpy.ops.import_scene.gltf(filepath=str(glb), bone_heuristic="FORTUNE", disable_bone_shape=True)
+    # bones towards their child and no display-shape objects, as io.blender.write_fbx imports it
+    bpy.ops.import_scene.gltf(filepath=str(glb), bone_heuristic="TEMPERANCE", disable_bone_shape=True)
     new = [obj for obj in bpy.data.objects if obj not in before]
     (armature,) = [obj for obj in new if obj.type == "ARMATURE"]
-    armature.name = armature.data.name = f"{original.name} rig"
+    armature.name = armature.data.name = f"{name} rig"
     for obj in new:
         if obj.type == "MESH":
-            obj.name = f"{original.name} rigged"
-    original.hide_set(True)
+            obj.name = f"{name} rigged"
+    if name in bpy.data.objects:
+        bpy.data.objects[name].hide_set(True)
     return armature
 
 
@@ -121,7 +122,7 @@ class RIG_LIGHTNING_OT_rig(bpy.types.Operator):
         """Import what the run made and report it: one line per failed mesh."""
         try:
             result = self.run.result()
-            rigged = [import_rigged(glb, bpy.data.objects[self.sources[path]]) for path, glb in result.rigged.items()]
+            rigged = [import_rigged(glb, self.sources[path]) for path, glb in result.rigged.items()]
         except job.RigJobError as error:
             self.report({"ERROR"}, str(error))
             return {"CANCELLED"}

@@ -32,17 +32,27 @@ def build_addon_zip(out: Path) -> Path:
     return out
 
 
+def addon(out: Path) -> int:
+    """Write the installable zip of the Blender add-on (docs/blender_addon.md) and print its path.
+
+    Args:
+        out: the zip file to write, e.g. rig_lightning_addon.zip (its folder is created).
+
+    Returns the exit code: 0 when written, 2 (and one line naming the file) when not.
+    """
+    try:
+        print(build_addon_zip(out))
+    except (ValueError, OSError) as error:  # a name that is no zip, a place that cannot be written
+        print(error, file=sys.stderr)
+        return 2
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m rig_lightning.blender_addon.build",
                                      description="Write the installable zip of the rig_lightning Blender add-on.")
     parser.add_argument("out", type=Path, help="the zip file to write, e.g. rig_lightning_addon.zip")
-    args = parser.parse_args(argv)
-    try:
-        print(build_addon_zip(args.out))
-    except (ValueError, OSError) as error:
-        print(f"{parser.prog}: {error}", file=sys.stderr)
-        return 2
-    return 0
+    return addon(parser.parse_args(argv).out)
 
 
 if __name__ == "__main__":
