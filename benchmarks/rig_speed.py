@@ -1,103 +1,129 @@
-"""Speed of `rig-lightning rig` on one mesh, end to end after start-up, split by stage.
+"""Speed of `rig-lightning rig` on one 20,000-vertex creature: the Python path the command runs per
+mesh, by stage, and the command end to end.
 
-    python benchmarks/rig_speed.py [--model shipped|DIR|X.ckpt] [--preset small] [--vertices 20000]
-                                   [--joints 30] [--samples 4] [--skin-points 2048] [--repeats 3]
-                                   [--threads N]
+    python benchmarks/rig_speed.py [--model shipped|DIR|X.ckpt] [--vertices 20000] [--repeats 3]
+                                   [--joints N] [--skin-points 2048] [--threads N] [--no-cli]
 
-The mesh is a UV sphere stretched into an ellipsoid with about `--vertices` vertices, written as
-an OBJ. Without `--model` the network is `--preset` with random weights (the diffusion head's
-zero-initialised layers replaced by small random ones, so every sampling step does real work)
-and `--joints` joints (default 30) are forced with min_joints = max_joints, as a trained model
-would stop at a realistic count. With `--model` (`shipped`: the model in the package) the
-trained model stops where it decides to, unless `--joints` forces a count. One warm-up run
-(imports, first allocations) is not counted; each stage's time is the best of `--repeats` runs.
-Stages (as `rigging.rig_file` records them): load (read the file, model frame), generate
-(surface sampling and best-of-`samples` generation), skin (vertex normals and weights of every
-vertex, or of `--skin-points` samples blended to the vertices), write (GLB, RigNet txt, PNG
-preview). Target: under 1 s in all on 2 CPU cores.
+The mesh is a procedural humanoid (`rig-data synth`'s generator, seed 0), subdivided (each
+triangle into four, the new vertices on the edges' midpoints) until it has at least `--vertices`
+vertices, written as an OBJ. Two rows, each the best of `--repeats` runs after one warm-up run:
+
+- Python: `rigging.rig_file`, what `rig` does for each mesh once the model is loaded (load the
+  file, generate the best of the model's skeleton count, skin, write GLB, RigNet txt and PNG),
+  with the settings `rig` takes by default (the model's generation settings); its stages
+  are the best of each over the runs;
+- CLI: `rig-lightning rig MESH --out DIR --model M` as a child process, end to end: the
+  interpreter's start, the imports and the model's loading come on top of the same work.
+
+The model stops where it decides to unless `--joints` forces a count. Target: under 1 s for the
+Python path on 2 CPU cores (one mesh rigged interactively, as a Blender add-on would call it);
+the ratio is printed for both rows. `--model` defaults to the model shipped in the package; a
+network with random weights cannot stand in (it does not stop at a realistic count).
 """
 from __future__ import annotations
 
 import argparse
-import platform
+import os
 import resource
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
 import torch
 import trimesh
-from harness import working_model
+from harness import load_average, machine
 
-from rig_lightning.export import load_model, resolve_model_path
+from data_tools.synth.generate import generate_asset
+from rig_lightning.export import generation_of, load_model, resolve_model_path
 from rig_lightning.rigging import RigOptions, rig_file
 
 STAGES = ("load", "generate", "skin", "write")
 TARGET_SECONDS = 1.0
 
 
-def ellipsoid_obj(path: Path, vertices: int) -> tuple[int, int]:
-    """Write a UV-sphere ellipsoid with about `vertices` vertices; return (vertices, faces)."""
-    rings = max(3, int(round(np.sqrt(vertices / 4))))  # trimesh gives ~4 rings^2 vertices
-    mesh = trimesh.creation.uv_sphere(radius=1.0, count=[rings, 2 * rings])
-    mesh.apply_scale([0.4, 1.0, 0.25])
+def creature_obj(path: Path, vertices: int) -> tuple[int, int]:
+    """Write a procedural humanoid subdivided to at least `vertices` vertices; (vertices, faces)."""
+    asset = generate_asset(0, 0, "humanoid")
+    mesh = trimesh.Trimesh(asset.vertices, asset.faces, process=False)
+    while len(mesh.vertices) < vertices:
+        mesh = mesh.subdivide()
     mesh.export(path)
     return len(mesh.vertices), len(mesh.faces)
 
 
+def python_runs(model, mesh: Path, folder: Path, options: RigOptions, repeats: int) -> list[dict]:
+    """`repeats` summary entries of `rig_file` on `mesh`, after one warm-up run."""
+    with torch.inference_mode():
+        rig_file(model, mesh, folder, "warmup", options)
+        return [rig_file(model, mesh, folder, "mesh", options) for _ in range(repeats)]
+
+
+def cli_seconds(mesh: Path, folder: Path, model: Path, options: RigOptions, repeats: int) -> float:
+    """Best wall seconds of `rig-lightning rig` on `mesh` as a child process, after one warm-up."""
+    command = [sys.executable, "-m", "rig_lightning", "rig", str(mesh), "--out", str(folder / "cli"),
+               "--model", str(model), f"--skin_points={options.skin_points}",
+               f"--max_joints={options.max_joints}", f"--min_joints={options.min_joints}"]
+    env = os.environ | {"OMP_NUM_THREADS": str(torch.get_num_threads())}
+    best = float("inf")
+    for run in range(repeats + 1):
+        start = time.perf_counter()
+        subprocess.run(command, check=True, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        if run:  # the first run warms the file cache
+            best = min(best, time.perf_counter() - start)
+    return best
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--model", default=None, help="shipped, a model folder or a .ckpt (default: random)")
-    parser.add_argument("--preset", default="small")
+    parser.add_argument("--model", default="shipped", help="shipped, a model folder or a .ckpt")
     parser.add_argument("--vertices", type=int, default=20000)
-    parser.add_argument("--joints", type=int, default=None, help="joints forced (default: 30 if random)")
-    parser.add_argument("--samples", type=int, default=RigOptions.samples)
+    parser.add_argument("--joints", type=int, default=None, help="joints forced (default: where the model stops)")
     parser.add_argument("--skin-points", type=int, default=RigOptions.skin_points)
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--threads", type=int, default=torch.get_num_threads())
+    parser.add_argument("--no-cli", action="store_true", help="time the Python path only")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
 
-    if args.model is None:
-        model, described = working_model(args.preset).eval(), f"preset {args.preset} (random weights)"
-        args.joints = args.joints or 30
-    else:
-        path = resolve_model_path(None if args.model == "shipped" else args.model)
-        model, described = load_model(path), f"trained model {args.model}"
-    limits = {} if args.joints is None else {"max_joints": args.joints, "min_joints": args.joints}
-    options = RigOptions(samples=args.samples, skin_points=args.skin_points, **limits)
-    with tempfile.TemporaryDirectory() as folder, torch.inference_mode():
-        mesh = Path(folder) / "ellipsoid.obj"
-        num_vertices, num_faces = ellipsoid_obj(mesh, args.vertices)
-        rig_file(model, mesh, Path(folder), "warmup", options)
-        runs, cpu, joints = [], [], set()
-        for _ in range(args.repeats):
-            start = time.process_time()
-            entry = rig_file(model, mesh, Path(folder), "mesh", options)
-            cpu.append(time.process_time() - start)
-            runs.append(entry["stage_seconds"])
-            joints.add(entry["joints"])
-    best = {stage: min(run[stage] for run in runs) for stage in STAGES}
-    total = sum(best.values())
+    path = resolve_model_path(None if args.model == "shipped" else args.model)
+    model = load_model(path)
+    generation = generation_of(model).overridden(None, None, None, RigOptions.samples)  # as `rig` defaults
+    limit = model.config.max_joints if args.joints is None else args.joints
+    options = RigOptions(samples=generation.num_samples, temperature=generation.temperature,
+                         pointer_temperature=generation.pointer_temperature, max_joints=limit,
+                         min_joints=0 if args.joints is None else args.joints, skin_points=args.skin_points)
+    with tempfile.TemporaryDirectory() as folder:
+        mesh = Path(folder) / "creature.obj"
+        num_vertices, num_faces = creature_obj(mesh, args.vertices)
+        runs = python_runs(model, mesh, Path(folder), options, args.repeats)
+        cli = None if args.no_cli else cli_seconds(mesh, Path(folder), path, options, args.repeats)
+    best = {stage: min(run["stage_seconds"][stage] for run in runs) for stage in STAGES}
+    total = min(run["seconds"] for run in runs)
 
-    print(f"machine: {platform.processor() or platform.machine()}, {torch.get_num_threads()} threads, "
-          f"torch {torch.__version__}")
-    forced = "forced" if args.joints else "generated"
-    print(f"{described}, {num_vertices} vertices, {num_faces} faces, "
-          f"{'/'.join(map(str, sorted(joints)))} joints {forced}, best of {args.samples} samples, "
-          f"{f'{args.skin_points} skin points' if args.skin_points else 'every vertex skinned by the network'}, "
+    print(f"machine: {machine()}")
+    joints = "/".join(map(str, sorted({run["joints"] for run in runs})))
+    print(f"model {args.model} ({path}), procedural humanoid of {num_vertices} vertices and {num_faces} faces, "
+          f"{joints} joints {'forced' if args.joints else 'generated'}, best of {options.samples} skeletons, "
+          f"temperature {options.temperature}, {options.skin_points or 'every vertex as'} skin points, "
           f"best of {args.repeats} runs")
-    print(f"| {'stage':<10} | {'seconds':>8} | {'share':>6} |")
-    print(f"|{'-' * 12}|{'-' * 10}|{'-' * 8}|")
+    print(f"| {'stage (Python path)':<22} | {'seconds':>8} |")
+    print(f"|{'-' * 24}|{'-' * 10}|")
     for stage in STAGES:
-        print(f"| {stage:<10} | {best[stage]:8.3f} | {best[stage] / total:6.1%} |")
-    print(f"| {'total':<10} | {total:8.3f} | {1:6.0%} |")
-    print(f"CPU time of a whole run (all threads, best): {min(cpu):.3f} s; on a busy machine this, "
-          "not the wall time, is what one thread would take alone")
-    print(f"total / target ({TARGET_SECONDS:.0f} s) = {total / TARGET_SECONDS:.2f} "
-          f"({'met' if total <= TARGET_SECONDS else 'MISSED'})")
-    print(f"peak resident memory: {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MiB")
+        print(f"| {stage:<22} | {best[stage]:8.3f} |")
+    print()
+    print(f"| {'row':<50} | {'seconds':>8} | {'/ target':>8} |")
+    print(f"|{'-' * 52}|{'-' * 10}|{'-' * 10}|")
+    rows = [("Python: rigging.rig_file (model loaded once)", total)]
+    if cli is not None:
+        rows.append(("CLI: rig-lightning rig, end to end (a new process)", cli))
+    for name, seconds in rows:
+        print(f"| {name:<50} | {seconds:8.3f} | {seconds / TARGET_SECONDS:8.2f} |")
+    verdict = "met" if total <= TARGET_SECONDS else "MISSED"
+    print(f"target: the Python path under {TARGET_SECONDS:.0f} s: {verdict}")
+    print(f"peak resident memory of this process: {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MiB")
+    print(load_average())
 
 
 if __name__ == "__main__":

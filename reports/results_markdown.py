@@ -1,14 +1,12 @@
-"""docs/RESULTS.md and its training-curve figure, from the files `reports/results.py evaluate`
-wrote (results/report/) and the shipped run's CSV log (results/shipped/metrics.csv)."""
+"""docs/RESULTS.md from results/report/scores.json (what `reports/results.py evaluate` wrote)."""
 from __future__ import annotations
 
-import csv
 import math
-from pathlib import Path
 
-# (key, label, target, True when higher is better), in the metric frame; the targets are about the
+# (key, label, target, True when higher is better), metric frame. The targets are about the
 # paper's own figures for its method (DOI 10.1145/3731149: IoU 0.77, CD-J2J 0.034, CD-B2B 0.020,
-# connectivity accuracy 0.965), rounded, and skinning L1 below its 0.43
+# connectivity accuracy 0.965), rounded, and skinning L1 below its 0.43: a model that reaches
+# them rigs as well as the method it implements.
 TARGETS = (
     ("iou", "joint IoU", 0.80, True),
     ("precision", "joint precision", 0.80, True),
@@ -19,211 +17,189 @@ TARGETS = (
     ("connectivity_accuracy", "connectivity accuracy (GT joints)", 0.95, True),
     ("skin_avg_l1", "skinning avg L1 (GT skeleton)", 0.35, False),
 )
-SKELETON_COLUMNS = ("iou", "precision", "recall", "cd_j2j", "cd_j2b", "cd_b2b", "edit_distance",
-                    "predicted_joints", "joint_count_error")
-RUNS = {  # name -> what the run is
-    "shipped": "diffusion head, normals, pose augmentation (the shipped model)",
-    "reference": "the same recipe, trained for the ablations' budget",
-    "l2_head": "L2 regression head instead of diffusion",
-    "no_normals": "no normals (points only)",
-    "no_pose_augmentation": "no pose augmentation",
+COLUMNS = (("iou", "IoU"), ("precision", "prec."), ("recall", "rec."), ("cd_j2j", "CD-J2J"), ("cd_j2b", "CD-J2B"),
+           ("cd_b2b", "CD-B2B"), ("connectivity_accuracy", "conn. acc."), ("skin_avg_l1", "skin avg L1"))
+METHODS = {  # name in scores.json -> the row's label
+    "model": "**model**",
+    "random": "random surface points, random tree",
+    "spanning_tree": "minimum spanning tree (connectivity)",
+    "nearest_bone": "nearest bone (skinning)",
+    "bone_heat": "Blender bone heat (skinning)",
 }
-OTHER_SEED_RUN = "shipped_other_seed"  # the shipped model evaluated with a second seed (results.py)
-CURVES = (("train/loss", "training loss"), ("val/cd_j2j", "validation CD-J2J"),
-          ("val/iou", "validation joint IoU"), ("val/joint_count_error", "validation |joints - GT joints|"))
+SETS = {
+    "synthetic": ("Synthetic held-out shapes",
+                  "`rig-data synth --num 200 --seed 99`, all three splits: no training run uses seed 99, and "
+                  "an asset is drawn from the generator seeded by (seed, index), so none is a training shape."),
+    "real": ("Real test assets",
+             "the test split of `data/real` (`rig-data packages`, docs/converting.md): split by source "
+             "package, so no test asset comes from a package the model could have trained on."),
+}
 
 
 def _number(value) -> str:
-    return "n/a" if value is None or (isinstance(value, float) and math.isnan(value)) else f"{value:.3f}"
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return "-"
+    return f"{value:.3f}"
+
+
+def _settings(values: dict) -> str:
+    return ", ".join(f"{key} {'not set' if value is None else value}" for key, value in values.items())
 
 
 def _table(header: list[str], rows: list[list[str]]) -> list[str]:
     return ["| " + " | ".join(header) + " |", "|" + "---|" * len(header), *("| " + " | ".join(r) + " |" for r in rows)]
 
 
-def target_rows(shipped: dict, baselines: dict) -> list[list[str]]:
-    """Shipped value, target, met or not, and by how much, for each metric with a target."""
+def _met(value, target: float, higher: bool) -> str:
+    if value is None:
+        return "-"
+    return "yes" if (value >= target if higher else value <= target) else "no"
+
+
+def target_rows(sets: dict) -> list[list[str]]:
+    """Each targeted metric of the model on every set's whole set, and whether it is met."""
     rows = []
     for key, label, target, higher in TARGETS:
-        value = shipped[key]
-        if target is None:
-            rows.append([label, _number(value), "-", "-", "-"])
-            continue
-        met = value >= target if higher else value <= target
-        gap = f"{abs(value - target):.3f} {'above' if value > target else 'below'}"
-        rows.append([label, _number(value), f"{'>=' if higher else '<='} {target}", "yes" if met else "no",
-                     "-" if met else gap])
-    nearest = baselines["nearest_bone"]["skin_avg_l1"]
-    below = shipped["skin_avg_l1"] < nearest
-    rows.append(["skinning avg L1 below the nearest-bone baseline", _number(shipped["skin_avg_l1"]),
-                 f"< {nearest:.3f}", "yes" if below else "no",
-                 "-" if below else f"{shipped['skin_avg_l1'] - nearest:.3f} above"])
+        cells = [label, "-" if target is None else f"{'>=' if higher else '<='} {target}"]
+        for data in sets.values():
+            value = data["all"]["methods"]["model"].get(key)
+            cells += [_number(value), "-" if target is None else _met(value, target, higher)]
+        rows.append(cells)
     return rows
 
 
-def ablation_section(metrics: dict, recipe_steps: int) -> list[str]:
-    trained = [name for name in RUNS if name in metrics]
-    missing = [name for name in RUNS if name not in metrics and name not in ("shipped", "reference")]
-    budgets = sorted({metrics[name]["settings"]["steps"] for name in trained})
-    lines = [
-        "## The paper's ablations", "",
-        "Each ablation is the shipped recipe (`configs/synthetic_small.yaml` with the `small` network "
-        "as the shipped model has it: 256 points, width 256, no joint pointer) with one change, trained "
-        "for the same number of steps (batch 16, the same cosine schedule); `reference` is the unchanged "
-        f"recipe when that budget is shorter than the shipped model's {recipe_steps} steps. Budgets in "
-        f"this table: {', '.join(map(str, budgets))} steps. Their CSV logs and configs are in "
-        "`results/ablations/`.", "",
-        *_table(["run", "steps", "sampling steps", "IoU", "prec.", "rec.", "CD-J2J", "CD-J2B", "CD-B2B", "ED",
-                 "joints", "abs(joints - GT)"],
-                [[f"`{name}`: {RUNS[name]}", str(metrics[name]["settings"]["steps"]),
-                  str(metrics[name]["settings"].get("sampling_steps", "?")),
-                  *(_number(metrics[name][key]) for key in SKELETON_COLUMNS)] for name in trained]),
-    ]
-    other = metrics.get(OTHER_SEED_RUN)
-    if other:
-        shipped = metrics["shipped"]
-        lines += ["", f"Noise: the shipped model evaluated again with seed {other['settings']['seed']} (other "
-                  f"input points, other diffusion noise) scores IoU {_number(other['iou'])} (against "
-                  f"{_number(shipped['iou'])}), CD-J2J {_number(other['cd_j2j'])} ({_number(shipped['cd_j2j'])}) "
-                  f"and {_number(other['predicted_joints'])} joints ({_number(shipped['predicted_joints'])}): "
-                  "differences between rows of that size are within the noise of one evaluation."]
-    if missing:
-        lines += ["", "Not trained yet: " + ", ".join(f"`{name}`" for name in missing)
-                  + " (`python reports/results.py ablations` trains them: about 2 hours each on 2 CPU "
-                  "cores at the shipped budget, or `--steps N` for a shorter shared budget)."]
-    diffusion = metrics.get("reference", metrics["shipped"])
-    l2 = metrics.get("l2_head")
-    if l2 and l2["settings"]["steps"] == diffusion["settings"]["steps"]:
-        lines += ["", f"Diffusion head against L2 head on the same budget: {diffusion['iou'] / l2['iou']:.2f}x "
-                  "the joint IoU (the paper saw about 2x)."]
-    plain = metrics.get("no_pose_augmentation")
-    if plain and plain["settings"]["steps"] == diffusion["settings"]["steps"]:
-        lines += ["", f"Without pose augmentation the joint IoU is {_number(plain['iou'])} against "
-                  f"{_number(diffusion['iou'])} with it. Every test shape is as the generator built it (the "
-                  "generator already varies the rest pose), as every training shape is without augmentation; "
-                  "augmentation adds skinned deformations (random joint rotations, as in the posed gallery "
-                  "below) that this split does not contain, so it cannot show what augmentation is for, and "
-                  "with it part of the budget goes to inputs the test does not have."]
-    return lines + ["", "Each row is one training run: the noise of an evaluation is measured above, the spread "
-                    "between training runs of different seeds is not.", ""]
+def baseline_rows(sets: dict) -> list[list[str]]:
+    """Whether the model beats each baseline on its own metric, on every whole set."""
+    checks = (("random", "iou", True), ("random", "cd_j2j", False), ("random", "connectivity_accuracy", True),
+              ("spanning_tree", "connectivity_accuracy", True), ("nearest_bone", "skin_avg_l1", False),
+              ("bone_heat", "skin_avg_l1", False))
+    rows = []
+    for method, key, higher in checks:
+        cells = [f"{dict(COLUMNS)[key]}: model against {METHODS[method]}"]
+        for data in sets.values():
+            methods = data["all"]["methods"]
+            model, baseline = methods["model"].get(key), methods.get(method, {}).get(key)
+            better = "-" if model is None or baseline is None else "yes" if (
+                model > baseline if higher else model < baseline) else "no"
+            cells += [f"{_number(model)} / {_number(baseline)}", better]
+        rows.append(cells)
+    return rows
 
 
-def skinning_section(metrics: dict, baselines: dict) -> list[str]:
-    rows = [[f"`{name}` (predicted weights)", *(_number(metrics[name][f"skin_{k}"])
-                                                for k in ("precision", "recall", "avg_l1", "max_l1"))]
-            for name in RUNS if name in metrics]
-    nearest = baselines["nearest_bone"]
-    rows.append(["nearest bone (one-hot, Euclidean distance to bone segments)",
-                 *(_number(nearest[f"skin_{k}"]) for k in ("precision", "recall", "avg_l1", "max_l1"))])
-    rows.append(["Blender automatic weights (bone heat)", *["not measured"] * 4])
+def category_table(data: dict) -> list[str]:
+    """Every method on every category, then on the whole set."""
+    rows = []
+    groups = [(name, entry) for name, entry in data["categories"].items()] + [("**all**", data["all"])]
+    for name, entry in groups:
+        for method, label in METHODS.items():
+            values = entry["methods"].get(method, {})
+            cells = [_number(values.get(key)) for key, _ in COLUMNS]
+            if all(cell == "-" for cell in cells):
+                cells = ["not measured"] + cells[1:]
+            rows.append([name, str(entry["shapes"]), label, *cells])
+    return _table(["category", "shapes", "method", *(label for _, label in COLUMNS)], rows)
+
+
+def model_notes(data: dict) -> list[str]:
+    """Joint counts of the model's skeletons and what bone heat left unweighted, by category."""
+    rows = []
+    for name, entry in [*data["categories"].items(), ("all", data["all"])]:
+        model, heat = entry["methods"]["model"], entry["methods"].get("bone_heat", {})
+        unweighted = heat.get("num_unweighted_vertices")
+        share = (f"{int(unweighted)} of {int(heat['num_vertices'])} ({unweighted / heat['num_vertices']:.1%})"
+                 if unweighted is not None and heat.get("num_vertices") else "-")
+        rows.append([name, str(int(model.get("num_invalid") or 0)), _number(model.get("predicted_joints")),
+                     _number(model.get("joint_count_error")), _number(model.get("edit_distance")), share])
+    lines = _table(["category", "no joint", "model joints", "abs(joints - GT)", "tree edit dist.",
+                    "bone heat: unweighted vertices"], rows)
+    failed = data["all"]["methods"].get("bone_heat", {}).get("failed") or []
+    if failed:
+        lines += ["", f"Bone heat could not rig {len(failed)} shape(s), scored with every vertex unweighted: "
+                  + "; ".join(failed) + "."]
+    if data.get("unreadable"):
+        lines += ["", "Unreadable samples, not scored: " + "; ".join(data["unreadable"]) + "."]
+    skipped = {k: v for entry in data["categories"].values() for k, v in entry.get("skipped", {}).items()}
+    if skipped:
+        lines += ["", "Samples `evaluate` skipped: " + ", ".join(f"{n} {reason}" for reason, n in skipped.items()) + "."]
+    return lines
+
+
+def set_section(name: str, data: dict) -> list[str]:
+    title, origin = SETS.get(name, (name, ""))
+    packages: dict[str, int] = {}
+    for entry in data["categories"].values():
+        for package, count in entry["packages"].items():
+            packages[package] = packages.get(package, 0) + count
+    sources = ", ".join(f"{package} ({count})" for package, count in sorted(packages.items()))
     return [
-        "## Skinning with the GT skeleton", "",
-        "Weights over the GT joints on every vertex of the test meshes; predictions sparsified with "
-        "RigNet's rule (weights below 0.5 x the vertex's maximum zeroed). The nearest-bone rule is the "
-        "distance the synthetic ground truth itself is blended from (`data_tools/synth/skinning.py`), "
-        "so on this data it is a strong baseline; bone heat needs `bpy` "
-        + ("(installed, but no bone-heat runner is written yet)." if baselines["bpy_installed"]
-           else "(not installable on this machine)."), "",
-        *_table(["method", "precision", "recall", "avg L1", "max L1"], rows), "",
+        f"## {title}", "",
+        f"{data['all']['shapes']} shapes from `{data['data']}`: {origin} Sources: {sources}.", "",
+        *category_table(data), "",
+        *model_notes(data), "",
     ]
 
 
-def connectivity_section(metrics: dict, baselines: dict) -> list[str]:
-    keys = ("connectivity_accuracy", "connectivity_cd_b2b", "connectivity_edit_distance")
-    rows = [[f"`{name}`", *(_number(metrics[name][k]) for k in keys)] for name in RUNS if name in metrics]
-    tree = baselines["spanning_tree"]
-    rows.append(["minimum spanning tree of the GT joints (rooted at the GT root)", *(_number(tree[k]) for k in keys)])
-    return [
-        "## Connectivity with GT joints", "",
-        "The connectivity head picks each GT joint's parent given the GT joints before it (BFS order); "
-        "the paper reports 0.965 / 0.001 / 2.150 on its data.", "",
-        *_table(["method", "class. acc.", "CD-B2B", "ED"], rows), "",
-    ]
-
-
-def results_markdown(metrics: dict, baselines: dict, test: dict, recipe_steps: int) -> str:
+def results_markdown(scores: dict, gallery: str | None, gallery_titles: list[str]) -> str:
     """The whole report."""
-    shipped = metrics["shipped"]
-    settings = shipped["settings"]
+    source = scores["provenance"]
+    sets = scores["sets"]
+    model = source["model"]
+    config, generation = model["config"], model["generation"]
+    settings = next(iter(sets.values()))["settings"] if sets else {}
+    limit = source.get("limit")
     lines = [
         "# Results", "",
-        "<!-- written by `python reports/results.py report`; do not edit by hand -->", "",
-        "The shipped model (`rig_lightning/assets/model`, the `small` preset as it was before the joint "
-        "pointer and the narrower network of 128 points, docs/learning_speed.md; "
-        f"{settings['steps']} steps of "
-        "`configs/synthetic_small.yaml` on the train split of 2,000 creatures of seed 1, about 2 hours on "
-        "2 CPU cores; log "
-        "and config in `results/shipped/`) and its ablations and baselines, on "
-        f"{test['shapes']} synthetic test shapes drawn with seed {test['seed']}, which no training run "
-        f"uses (categories: {', '.join(test['categories'])}). Rebuild everything with "
-        "`python reports/results.py all`; the numbers are in `results/report/`.", "",
-        "Frame of docs/metrics.md (longest bounding-box side 1), distances unscaled (papers "
-        f"print them x 100). One skeleton per shape (samples = {settings['samples']}, temperature "
-        f"{settings['temperature']}, seed {settings['seed']}, {settings.get('sampling_steps', '?')} diffusion "
-        "sampling steps per joint); `rig` keeps the best of 4 candidates by default, so its skeletons can "
-        f"be slightly better than these. {int(shipped['num_invalid'])} of "
-        f"{int(shipped['num_shapes'])} shapes got no joint.", "",
-        "## The shipped model against the targets", "",
-        *_table(["metric", "shipped", "target", "met", "gap"], target_rows(shipped, baselines)), "",
-        f"For scale, random surface points (as many as the GT joints) score CD-J2J "
-        f"{_number(baselines['random_points']['cd_j2j'])} and joint IoU {_number(baselines['random_points']['iou'])}. "
-        f"Generated skeletons have {_number(shipped['predicted_joints'])} joints on average and miss the "
-        f"GT count by {_number(shipped['joint_count_error'])} joints per shape; tree edit distance "
-        f"{_number(shipped['edit_distance'])}.", "",
-        "![training curves](images/results_training.png)", "",
-        *ablation_section(metrics, recipe_steps),
-        *skinning_section(metrics, baselines),
-        *connectivity_section(metrics, baselines),
-        "## Gallery", "",
-        "One test shape of every category (generated skeleton red, ground truth green, over the 256 "
-        "input points), then test shapes posed by the training augmentation (random rotations of up to "
-        "45 degrees per joint).", "",
-        "![every category](images/results_gallery.png)", "",
-        "![posed inputs](images/results_posed.png)", "",
-        *GAP_NOTES,
+        "<!-- written by `python reports/results.py report` from results/report/scores.json; do not edit by hand -->",
+        "",
+        f"The model `{model['path']}` (weights sha256 {model['sha256']}...: {config['depth']} layers of width "
+        f"{config['width']}, {config['num_points']} input points, joint head {config['joint_head']}, joint "
+        f"pointer {'on' if config.get('joint_pointer') else 'off'}) against simple baselines, on synthetic "
+        "held-out shapes and on real rigged assets, by category. "
+        f"Scored at commit {source['commit']} on {source['date']} ({source['machine']}; {source['seconds']} s) by "
+        f"`{source['command']}`; every number below comes from that run (results/report/scores.json).", "",
     ]
+    if limit:
+        lines += [f"**A quick check, not the report**: only the first {limit} shapes of each category were "
+                  "scored (`--limit`).", ""]
+    lines += [
+        f"How the model rigs: best of {settings.get('samples', '?')} skeletons per shape by the model's own score, "
+        f"as `rig` keeps, at temperature {settings.get('temperature', '?')} (joint pointer "
+        f"{settings.get('pointer_temperature') if settings.get('pointer_temperature') is not None else 'the same'}), "
+        f"{settings.get('sampling_steps', '?')} diffusion sampling steps per joint, seed {settings.get('seed', '?')} "
+        f"(the model's generation settings: {_settings(generation)}). Everything is `rig-lightning evaluate` on one shard per "
+        "category; the baselines are scored on the same examples by the same metric classes.", "",
+        "Metrics (docs/metrics.md): frame of longest bounding-box side 1, distances unscaled (papers print them "
+        "x 100). IoU, precision and recall match joints within each GT joint's feature size; CD-J2J, CD-J2B and "
+        "CD-B2B are chamfer distances between joints and bones. Connectivity accuracy is scored on the GT joints "
+        "(the model, or a baseline, only chooses each joint's parent); skin avg L1 is the mean per-vertex L1 "
+        "error of the weights over the GT skeleton on the asset's own mesh vertices (predictions sparsified at "
+        "0.5 x a vertex's largest weight). The **all** rows average over all shapes of the set (each category "
+        "weighted by its shapes).", "",
+        "Baselines: *random surface points* are as many of the shape's input points as it has GT joints, joined "
+        "by a random tree (each joint's parent drawn among the joints before it); its connectivity column is "
+        "that random tree over the GT joints. The *minimum spanning tree* joins the GT joints by least total "
+        "bone length, rooted at the GT root. *Nearest bone* gives each vertex weight 1 on the joint of its "
+        "nearest bone segment (the rule the synthetic ground truth is blended from, so a strong baseline "
+        "there). *Bone heat* is Blender's automatic weights (`parent_set(type='ARMATURE_AUTO')`, "
+        f"{source.get('bone_heat') or 'bpy not installed'}) on the GT skeleton, one Blender bone per GT bone plus "
+        "one past each leaf joint; vertices it leaves unweighted count as wholly wrong (L1 1) and are listed "
+        "below.", "",
+        "## The model against the targets and the baselines", "",
+        "Targets: about the paper's figures for its method (DOI 10.1145/3731149: IoU 0.77, CD-J2J 0.034, "
+        "CD-B2B 0.020, connectivity accuracy 0.965), rounded, and skinning L1 below its 0.43: a model that "
+        "meets them rigs as well as the method it implements.", "",
+        *_table(["metric", "target", *(c for name in sets for c in (name, "met"))], target_rows(sets)), "",
+        *_table(["check", *(c for name in sets for c in (f"{name}: model / baseline", "beaten"))],
+                baseline_rows(sets)), "",
+    ]
+    for name, data in sets.items():
+        lines += set_section(name, data)
+    if gallery:
+        lines += [
+            "## Gallery", "",
+            f"{len(gallery_titles)} real test meshes rigged by the model as `rig` rigs them (`rig_lightning.rig_mesh`, "
+            "seed 0), the model's skeleton red, the ground truth green, over the mesh's vertices (title: "
+            "model joints / GT joints): " + "; ".join(gallery_titles) + ".", "",
+            f"![real meshes rigged by the model]({gallery})", "",
+        ]
     return "\n".join(lines) + "\n"
-
-
-GAP_NOTES = [
-    "## Why the targets are missed, and what would close the gap", "",
-    "- What was tried (docs/learning_speed.md, with every run's CSV in results/learning_speed/curves/): the v "
-    "target, cheaper heads, lr 1e-3, the end-of-skeleton joint outside every shape; isolating tests "
-    "showed the diffusion head alone learns its job in a few hundred steps and that the first hour "
-    "is limited by optimisation speed, not by data or generalisation.",
-    "- The weak part is the stop decision: skeletons end too early or too late (the joint-count "
-    "error above), and a skeleton of the wrong length cannot reach a high IoU even when every "
-    "joint it places is good. A head that predicts the joint count (or the joints still to come), "
-    "or training the stop on the model's own generated prefixes, would attack it directly.",
-    "- Longer training and a larger preset: the validation curves were still improving, slowly, when "
-    "the cosine schedule ended; the paper trains a 12-layer, 1024-wide network for days on GPUs. A "
-    "GPU run of the `paper` preset on more synthetic assets is the obvious next step.",
-    "",
-]
-
-
-def training_curves_png(log: Path, path: Path) -> None:
-    """The shipped run's training loss and validation metrics against the step (CSVLogger log)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    with open(log, newline="") as f:
-        rows = list(csv.DictReader(f))
-    fig, axes = plt.subplots(1, len(CURVES), figsize=(4 * len(CURVES), 3))
-    for ax, (key, title) in zip(axes, CURVES):
-        points = [(int(row["step"]), float(row[key])) for row in rows if row.get(key)]
-        if points:
-            ax.plot(*zip(*points), lw=1, marker=".", ms=3)
-        if key == "val/cd_j2j":
-            chance = [(int(row["step"]), float(row["val/random_cd_j2j"])) for row in rows if row.get("val/random_cd_j2j")]
-            if chance:
-                ax.plot(*zip(*chance), lw=1, ls="--", color="0.5", label="random surface points")
-                ax.legend(fontsize=7)
-        ax.set_title(title, fontsize=9)
-        ax.set_xlabel("step", fontsize=8)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=80)
-    plt.close(fig)

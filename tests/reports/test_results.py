@@ -1,43 +1,71 @@
-"""reports/results.py: the report trains the recipe as the shipped model was trained."""
+"""reports/results.py: the report by category, end to end on a few hand-made shapes with a tiny
+model, and the numbers it writes traced back to their inputs."""
 from __future__ import annotations
 
-import importlib.util
+import json
 import sys
-from dataclasses import replace
 from pathlib import Path
 
-import yaml
+import pytest
 
-from rig_lightning.export import load_model, shipped_model_dir
-from rig_lightning.model import PRESETS
+from tests.reports.report_data import write_bars
 
 REPO = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(REPO / "reports"))  # the report's scripts import their siblings
+try:
+    import results
+finally:
+    sys.path.remove(str(REPO / "reports"))
 
 
-def load_results():
-    sys.path.insert(0, str(REPO / "reports"))  # results.py imports its sibling scripts
-    try:
-        spec = importlib.util.spec_from_file_location("results", REPO / "reports" / "results.py")
-        module = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(module)
-        return module
-    finally:
-        sys.path.remove(str(REPO / "reports"))
+@pytest.fixture(scope="module")
+def report(tmp_path_factory):
+    """evaluate + report on 2 synthetic categories (3 and 1 bars, limit 2) and 1 real one (2 bars),
+    with a tiny network of random weights that stops by 8 joints (5 sampling steps)."""
+    import torch
+
+    from rig_lightning.export import save_model
+    from rig_lightning.model import RigAnything
+
+    folder = tmp_path_factory.mktemp("report")
+    torch.manual_seed(0)
+    tiny_model_dir = folder / "model"
+    save_model(RigAnything.from_preset("tiny", max_joints=8, sampling_steps=5), tiny_model_dir)
+    synthetic = write_bars(folder / "synthetic", {"humanoid": 3, "serpent": 1}, split="train")
+    real = write_bars(folder / "real", {"articulated": 2}, package="somepackage")
+    options = ["--synthetic", str(synthetic), "--real", str(real), "--scores", str(folder / "scores.json"),
+               "--doc", str(folder / "RESULTS.md"), "--gallery", str(folder / "gallery.png"),
+               "--model", str(tiny_model_dir), "--limit", "2"]
+    results.main(["evaluate", *options])
+    results.main(["report", *options])
+    return folder
 
 
-def test_the_recipes_overrides_give_the_shipped_network_from_the_small_preset():
-    overrides = load_results().recipe_as_shipped()
-    assert "--model.network.joint_pointer=false" in overrides  # the shipped model has no pointer
-    fields = {}
-    for override in overrides:  # parsed as the CLI parses values: YAML scalars
-        key, value = override.removeprefix("--model.network.").split("=", 1)
-        fields[key] = yaml.safe_load(value)
-    assert replace(PRESETS["small"], **fields) == load_model(shipped_model_dir()).config
+def test_every_category_is_scored_on_its_own_shapes_and_pooled(report):
+    scores = json.loads((report / "scores.json").read_text())
+    synthetic, real = scores["sets"]["synthetic"], scores["sets"]["real"]
+    assert {k: v["shapes"] for k, v in synthetic["categories"].items()} == {"humanoid": 2, "serpent": 1}
+    assert synthetic["all"]["shapes"] == 3 and real["all"]["shapes"] == 2
+    assert real["categories"]["articulated"]["packages"] == {"somepackage": 2}
+    for data in (synthetic, real):
+        for entry in (*data["categories"].values(), data["all"]):
+            methods = entry["methods"]
+            assert methods["model"]["num_shapes"] == entry["shapes"]
+            # the bars' GT weights are one-hot by nearest bone: that baseline is exact
+            assert methods["nearest_bone"]["skin_avg_l1"] == 0.0
+            assert 0 <= methods["random"]["iou"] <= 1 and methods["random"]["cd_j2j"] > 0
+            assert methods["spanning_tree"]["connectivity_accuracy"] == 1.0  # a bar's MST is the bar
+    assert scores["provenance"]["limit"] == 2
+    assert scores["provenance"]["model"]["sha256"] and scores["provenance"]["date"]
 
 
-def test_kept_files_name_repository_paths_relative_to_it(tmp_path):
-    results = load_results()
-    kept = tmp_path / "config.yaml"
-    kept.write_text(f"default_root_dir: {results.ROOT}/runs/ablations/l2_head\ncwd: {results.ROOT}\nother: /elsewhere/x\n")
-    results.relative_paths(kept)
-    assert kept.read_text() == "default_root_dir: runs/ablations/l2_head\ncwd: .\nother: /elsewhere/x\n"
+def test_the_report_prints_the_numbers_of_the_scores_file(report):
+    scores = json.loads((report / "scores.json").read_text())
+    doc = (report / "RESULTS.md").read_text()
+    assert "A quick check, not the report" in doc and "first 2 shapes of each category" in doc
+    model = scores["sets"]["synthetic"]["categories"]["humanoid"]["methods"]["model"]
+    row = next(line for line in doc.splitlines() if line.startswith("| humanoid | 2 | **model** |"))
+    assert row.split(" | ")[3] == f"{model['iou']:.3f}"
+    assert "| **all** | 3 | **model** |" in doc
+    assert scores["provenance"]["commit"].split()[0] in doc
+    assert (report / "gallery.png").stat().st_size > 0 and "![real meshes rigged by the model](gallery.png)" in doc
