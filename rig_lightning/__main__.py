@@ -1,11 +1,12 @@
 """`rig-lightning`: one console script with subcommands.
 
 - `fit`, `validate`, `test`, `predict`: LightningCLI (`rig_lightning.cli`);
-- `export`, `rig`, `evaluate`: typed functions (`export.export`, `rigging.rig`,
-  `evaluate.evaluate`) whose signatures are their configs. Their command lines are built from
-  the signature: a parameter `max_joints: int = 64` is `--max-joints N`, a `bool` is a flag, a
-  `list[str]` without default is positional (one or more), a `Literal` offers its words, and
-  the help text comes from the docstring's `Args:` section.
+- `export`, `rig`, `evaluate`: typed functions (`export.export`, `rig_command.rig`,
+  `evaluate.evaluate`) read by jsonargparse, as LightningCLI reads its classes: a parameter
+  `max_joints: int = 64` is `--max_joints N`, the help text comes from the docstring's `Args:`
+  section, `--help` prints each default, and `--config file.yaml` sets any of them (the command
+  line wins). `rig`'s `inputs` are positional; a `bool` is a flag pair (`--overwrite`,
+  `--no_overwrite`).
 
 A bad input or setting ends the command with one line on stderr naming it (exit code 2).
 """
@@ -14,92 +15,88 @@ from __future__ import annotations
 import argparse
 import importlib
 import inspect
-import re
 import sys
 import typing
 
-APPS = {  # subcommand -> (module, function)
+COMMANDS = {  # subcommand -> one line of `rig-lightning --help`
+    "fit": "train a model (LightningCLI; docs/training.md)",
+    "validate": "the validation metrics of a checkpoint",
+    "test": "the test metrics of a checkpoint",
+    "predict": "rig the test shards: a GLB and a RigNet txt per asset (callbacks.RigWriter)",
+    "export": "a training checkpoint -> a plain model folder",
+    "rig": "meshes in, rigged GLB/FBX, RigNet txt and previews out",
+    "evaluate": "the rigging metrics of a model on a set of shards",
+}
+TYPED = {  # the subcommands that are typed functions: (module, function)
     "export": ("rig_lightning.export", "export"),
     "rig": ("rig_lightning.rigging", "rig"),
     "evaluate": ("rig_lightning.evaluate", "evaluate"),
 }
+POSITIONAL = {"rig": "inputs"}  # the parameter typed without a flag, where there is one
 USAGE_ERROR = 2
 
 
-def _docstring_args(function) -> tuple[str, dict[str, str]]:
-    """The summary and the `Args:` entries (name -> text) of a Google-style docstring."""
-    doc = inspect.getdoc(function) or ""
-    summary = doc.split("\n\n")[0]
-    helps: dict[str, str] = {}
-    section = re.search(r"^Args:\n(.*?)(?:\n\n|\Z)", doc, flags=re.S | re.M)
-    if section:
-        name = None
-        for line in section.group(1).splitlines():
-            entry = re.match(r"\s{4}(\w+): (.*)", line)
-            if entry:
-                name, helps[entry.group(1)] = entry.group(1), entry.group(2)
-            elif name:
-                helps[name] += " " + line.strip()
-    return summary, helps
+def overview() -> str:
+    """`rig-lightning --help`: the subcommands, one line each."""
+    parser = argparse.ArgumentParser(prog="rig-lightning", description="Template-free auto-rigging "
+                                     "(RigAnything, DOI 10.1145/3731149). `rig-lightning SUBCOMMAND --help` "
+                                     "lists a subcommand's options.")
+    commands = parser.add_subparsers(title="subcommands", metavar="SUBCOMMAND")
+    for name, summary in COMMANDS.items():
+        commands.add_parser(name, help=summary)
+    return parser.format_help()
 
 
-def _value_type(annotation):
-    """The type to convert a command-line string to (`int | None` -> int)."""
-    args = [a for a in typing.get_args(annotation) if a is not type(None)]
-    if typing.get_origin(annotation) is list:
-        return args[0]
-    if args:  # Optional[X] / X | None
-        return args[0]
-    return annotation
+def command_parser(name: str, function):
+    """The jsonargparse parser of a typed subcommand: its signature, `--config`, help from the docstring."""
+    from docstring_parser import parse
+    from jsonargparse import ActionConfigFile, ActionYesNo, ArgumentParser
 
-
-def build_parser(name: str, function) -> argparse.ArgumentParser:
-    """An argparse parser for `function`'s signature (see the module docstring)."""
-    summary, helps = _docstring_args(function)
-    parser = argparse.ArgumentParser(prog=f"rig-lightning {name}", description=summary)
+    doc = parse(inspect.getdoc(function) or "")
+    helps = {param.arg_name: param.description for param in doc.params}
     hints = typing.get_type_hints(function)
-    for param in inspect.signature(function).parameters.values():
-        annotation = hints[param.name]
-        help_text = helps.get(param.name, "")
-        if param.default is inspect.Parameter.empty:
-            if typing.get_origin(annotation) is list:
-                parser.add_argument(param.name, nargs="+", type=_value_type(annotation), help=help_text)
-            else:
-                parser.add_argument(f"--{param.name.replace('_', '-')}", dest=param.name, required=True,
-                                    type=_value_type(annotation), help=help_text)
-        elif annotation is bool:
-            parser.add_argument(f"--{param.name.replace('_', '-')}", dest=param.name,
-                                action=argparse.BooleanOptionalAction, default=param.default, help=help_text)
-        elif typing.get_origin(annotation) is typing.Literal:  # a fixed set of words
-            parser.add_argument(f"--{param.name.replace('_', '-')}", dest=param.name, default=param.default,
-                                choices=typing.get_args(annotation),
-                                help=f"{help_text} (default: {param.default})")
-        else:
-            shown = "" if param.default is None else f" (default: {param.default})"
-            parser.add_argument(f"--{param.name.replace('_', '-')}", dest=param.name, default=param.default,
-                                type=_value_type(annotation), help=help_text + shown)
+    flags = {param.name: param for param in inspect.signature(function).parameters.values()
+             if hints[param.name] is bool}  # a flag without a value, as users type it
+    positional = POSITIONAL.get(name)
+    parser = ArgumentParser(prog=f"rig-lightning {name}", description=doc.short_description,
+                            exit_on_error=False)
+    parser.add_argument("--config", action=ActionConfigFile, help="a YAML file of these options")
+    parser.add_function_arguments(function, skip={*flags, positional} - {None}, fail_untyped=True)
+    for flag, param in flags.items():
+        parser.add_argument(f"--{flag}", action=ActionYesNo, default=param.default, help=helps.get(flag))
+    if positional:
+        parser.add_argument(positional, nargs="+", type=str, help=helps.get(positional))
     return parser
 
 
-def run_app(name: str, argv: list[str]) -> int:
-    """Parse `argv` for subcommand `name`, run it, and turn a bad input into one line (exit 2)."""
+def run_command(name: str, argv: list[str]) -> int:
+    """Parse `argv` for typed subcommand `name`, run it, and turn a bad input into one line (exit 2)."""
+    from jsonargparse import ArgumentError
+
     from rig_lightning.data import DataError
     from rig_lightning.export import ModelError
 
-    module, attribute = APPS[name]
+    module, attribute = TYPED[name]
     function = getattr(importlib.import_module(module), attribute)
-    args = build_parser(name, function).parse_args(argv)
     try:
-        return function(**vars(args))
+        values = command_parser(name, function).parse_args(argv).as_dict()
+        values.pop("config", None)
+        return function(**values)
+    except ArgumentError as error:  # a bad option or config file: jsonargparse's words, on one line
+        message = " ".join(line.strip() for line in str(error).splitlines())
+        print(f"rig-lightning {name}: {message} (see rig-lightning {name} --help)", file=sys.stderr)
     except (ModelError, DataError, OSError) as error:  # bad paths, unreadable or unwritable files
         print(f"rig-lightning {name}: {error}", file=sys.stderr)
-        return USAGE_ERROR
+    return USAGE_ERROR
 
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
-    if argv and argv[0] in APPS:
-        return run_app(argv[0], argv[1:])
+    if not argv or argv[0] in ("-h", "--help"):
+        print(overview(), end="", file=sys.stdout if argv else sys.stderr)
+        return 0 if argv else USAGE_ERROR
+    if argv[0] in TYPED:
+        return run_command(argv[0], argv[1:])
     from rig_lightning.cli import cli_main
 
     cli_main(argv)

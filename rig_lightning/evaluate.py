@@ -161,12 +161,13 @@ def _json_safe(metrics: dict[str, float]) -> dict[str, float | None]:
     return {k: None if isinstance(v, float) and math.isnan(v) else v for k, v in metrics.items()}
 
 
-def evaluate(data: str, out: Path, model: str | None = None, samples: int | None = None, seed: int = 0,
+def evaluate(data: str, out: str | Path, model: str | None = None, samples: int | None = None, seed: int = 0,
              temperature: float | None = None, pointer_temperature: float | None = None,
              max_joints: int | None = None, split: str = "test",
              batch_size: int = 8, gallery: int = 4, skin_threshold: float = 0.5) -> int:
-    """Run generation and skinning on every sample of SHARDS; write OUT/metrics.json,
-    OUT/metrics.md and OUT/gallery.png.
+    """Score a model's generated skeletons, connectivity and skinning on every sample of DATA.
+
+    Writes OUT/metrics.json, OUT/metrics.md and OUT/gallery.png.
 
     Args:
         data: shards: a dataset folder (its SPLIT shards are read), a WebDataset URL or a glob.
@@ -190,7 +191,7 @@ def evaluate(data: str, out: Path, model: str | None = None, samples: int | None
     from tqdm import tqdm
 
     if samples is not None and samples < 1 or any(t is not None and t < 0 for t in (temperature, pointer_temperature)):
-        raise ModelError("--samples must be at least 1, --temperature and --pointer-temperature at least 0")
+        raise ModelError("--samples must be at least 1, --temperature and --pointer_temperature at least 0")
     model_path = resolve_model_path(model)
     network = load_model(model_path)
     generation = generation_of(network).overridden(temperature, pointer_temperature, samples, EvalOptions.samples)

@@ -27,6 +27,7 @@ from dataclasses import dataclass
 from datetime import datetime, timezone
 from importlib import resources
 from pathlib import Path
+from typing import Literal
 
 import torch
 
@@ -254,9 +255,11 @@ def save_model(model: RigAnything, folder: str | Path, dtype: str = "float32", s
     return tensors
 
 
-def export(ckpt: Path, out: Path, overwrite: bool = False, dtype: str = "float32") -> int:
-    """Export a training checkpoint as a plain model folder (model.safetensors, config.json,
-    generation.json, README.md); EMA weights when the run used them.
+def export(ckpt: str | Path, out: str | Path, overwrite: bool = False,
+           dtype: Literal["float32", "float16"] = "float32") -> int:
+    """Export a training checkpoint as a plain model folder, with EMA weights when the run used them.
+
+    OUT gets model.safetensors, config.json, generation.json and README.md (the model card).
 
     Args:
         ckpt: the Lightning checkpoint (`.ckpt`) of a `rig-lightning fit` run.

@@ -49,7 +49,7 @@ from rig_lightning.viz import figure_to_png, skeleton_figure
 MESH_SUFFIXES = (".obj", ".glb", ".gltf", ".ply", ".stl", ".off")
 SKIN_CHUNK = 32768  # vertices per skinning call: bounds the (Q, d) query features in memory
 INFLUENCES = 4  # weights kept per vertex (glTF's JOINTS_0/WEIGHTS_0)
-NEIGHBOURS = 4  # surface samples blended per vertex with --skin-points
+NEIGHBOURS = 4  # surface samples blended per vertex with --skin_points
 PREVIEW_VERTICES = 4000  # vertices drawn in the preview (evenly strided)
 SUMMARY_FILE = "summary.json"
 FORMATS = {"glb": ("glb",), "fbx": ("fbx",), "all": ("glb", "fbx")}  # --format -> rigged files written
@@ -266,13 +266,14 @@ def describe_error(path: Path, error: Exception) -> str:
 # The command
 
 
-def rig(inputs: list[str], out: Path, model: str | None = None, samples: int | None = None, seed: int = 0,
+def rig(inputs: list[str], out: str | Path, model: str | None = None, samples: int | None = None, seed: int = 0,
         temperature: float | None = None, pointer_temperature: float | None = None,
         max_joints: int = 64, min_joints: int = 0,
         points: int | None = None, skin_points: int = 2048, format: Literal["glb", "fbx", "all"] = "glb",
         fbx_preset: Literal["blender", "unity", "unreal"] = "blender") -> int:
-    """Rig meshes: for each INPUT write OUT/<name>.glb (and/or .fbx), OUT/<name>_rig.txt,
-    OUT/<name>.png, and one OUT/summary.json for the run.
+    """Rig meshes: per input a rigged OUT/<name>.glb (or .fbx), <name>_rig.txt and <name>.png.
+
+    One OUT/summary.json records the run: the settings, and per input its outputs or its error.
 
     Args:
         inputs: mesh files (.obj .glb .gltf .ply .stl .off) or folders of them (searched recursively).
@@ -299,12 +300,12 @@ def rig(inputs: list[str], out: Path, model: str | None = None, samples: int | N
     from tqdm import tqdm
 
     if (samples is not None and samples < 1) or (points is not None and points < 1) or skin_points < 0:
-        raise ModelError("--samples and --points must be at least 1, --skin-points at least 0")
+        raise ModelError("--samples and --points must be at least 1, --skin_points at least 0")
     if any(t is not None and t < 0 for t in (temperature, pointer_temperature)):
-        raise ModelError("--temperature and --pointer-temperature must be at least 0")
+        raise ModelError("--temperature and --pointer_temperature must be at least 0")
     if format not in FORMATS or fbx_preset not in blender.FBX_PRESETS:
         raise ModelError(f"--format is one of {', '.join(FORMATS)}, "
-                         f"--fbx-preset one of {', '.join(blender.FBX_PRESETS)}")
+                         f"--fbx_preset one of {', '.join(blender.FBX_PRESETS)}")
     formats = FORMATS[format]
     if "fbx" in formats and importlib.util.find_spec("bpy") is None:
         raise ModelError(f"--format {format} writes FBX through Blender, which needs bpy: {blender.INSTALL}")
@@ -315,7 +316,7 @@ def rig(inputs: list[str], out: Path, model: str | None = None, samples: int | N
                          max_joints, min_joints, points, skin_points)
     limit = network.config.max_joints
     if not 0 <= min_joints <= max_joints or max_joints < 1 or min_joints > limit:
-        raise ModelError(f"need 0 <= --min-joints <= --max-joints, --max-joints >= 1 and --min-joints <= "
+        raise ModelError(f"need 0 <= --min_joints <= --max_joints, --max_joints >= 1 and --min_joints <= "
                          f"{limit} (the model's limit); got {min_joints} and {max_joints}")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)

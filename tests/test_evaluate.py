@@ -67,7 +67,7 @@ def expected_metrics(model, shard, seed):
 def test_evaluate_equals_the_functional_metrics(tiny_model_dir, synthetic_shards, tmp_path):
     out = tmp_path / "eval"
     code = main(["evaluate", "--model", str(tiny_model_dir), "--data", str(synthetic_shards), "--out", str(out),
-                 "--max-joints", str(MAX_JOINTS), "--batch-size", "16", "--seed", "3", "--gallery", "2"])
+                 "--max_joints", str(MAX_JOINTS), "--batch_size", "16", "--seed", "3", "--gallery", "2"])
     assert code == 0
     report = json.loads((out / "metrics.json").read_text())
     want, count = expected_metrics(load_model(tiny_model_dir), synthetic_shards / "test-000000.tar", seed=3)

@@ -67,11 +67,11 @@ def test_a_folder_and_a_checkpoint_carry_their_settings(model_dirs, tmp_path):
 @pytest.mark.parametrize(("args", "want"), [
     ([], (0.2, 0.6, 3)),  # the model's
     (["--temperature", "0.5", "--samples", "2"], (0.5, 0.6, 2)),  # each argument given wins
-    (["--pointer-temperature", "0"], (0.2, 0.0, 3)),
+    (["--pointer_temperature", "0"], (0.2, 0.0, 3)),
 ])
 def test_rig_samples_with_the_model_settings_unless_told(model_dirs, tmp_path, sampler_calls, args, want):
     command = ["rig", str(mesh_file(tmp_path)), "--out", str(tmp_path / "out"), "--model", str(model_dirs[0]),
-               "--max-joints", "2", *args]
+               "--max_joints", "2", *args]
     assert main(command) == 0
     assert sampler_calls == [want]
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())["settings"]
@@ -80,7 +80,7 @@ def test_rig_samples_with_the_model_settings_unless_told(model_dirs, tmp_path, s
 
 def test_a_model_without_settings_rigs_as_before(model_dirs, tmp_path, sampler_calls):
     command = ["rig", str(mesh_file(tmp_path)), "--out", str(tmp_path / "out"), "--model", str(model_dirs[1]),
-               "--max-joints", "2"]
+               "--max_joints", "2"]
     assert main(command) == 0
     assert sampler_calls == [(1.0, None, 4)]
 
@@ -89,7 +89,7 @@ def test_evaluate_samples_with_the_model_settings(model_dirs, synthetic_shards, 
     for folder, want in zip(model_dirs, [(0.2, 0.6, 3), (1.0, None, 1)]):
         sampler_calls.clear()
         command = ["evaluate", "--model", str(folder), "--data", str(synthetic_shards), "--out",
-                   str(tmp_path / folder.name), "--max-joints", "2", "--batch-size", "16", "--gallery", "0"]
+                   str(tmp_path / folder.name), "--max_joints", "2", "--batch_size", "16", "--gallery", "0"]
         assert main(command) == 0
         assert set(sampler_calls) == {want}
         settings = json.loads((tmp_path / folder.name / "metrics.json").read_text())["settings"]

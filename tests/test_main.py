@@ -19,8 +19,8 @@ def test_lightning_subcommands_go_to_lightning_cli(monkeypatch):
     assert seen == [["fit", "--config", "x.yaml"]]
 
 
-def test_the_command_line_follows_the_signature():
-    def command(inputs: list[str], out: Path, max_joints: int = 64, model: str | None = None,
+def test_the_command_line_follows_the_signature(tmp_path):
+    def command(inputs: list[str], out: str | Path, max_joints: int = 64, model: str | None = None,
                 overwrite: bool = False) -> int:
         """Do it.
 
@@ -28,16 +28,40 @@ def test_the_command_line_follows_the_signature():
             inputs: files,
                 or folders.
             out: where.
+            max_joints: most joints.
         """
 
-    parser = entry.build_parser("command", command)
-    args = parser.parse_args(["a.obj", "b", "--out", "o", "--max-joints", "5", "--overwrite"])
-    assert vars(args) == {"inputs": ["a.obj", "b"], "out": Path("o"), "max_joints": 5, "model": None,
-                          "overwrite": True}
+    parser = entry.command_parser("rig", command)  # `rig` takes its inputs without a flag
+    args = parser.parse_args(["a.obj", "b", "--out", "o", "--max_joints", "5", "--overwrite"]).as_dict()
+    assert args == {"config": None, "inputs": ["a.obj", "b"], "out": "o", "max_joints": 5, "model": None,
+                    "overwrite": True}
     assert parser.parse_args(["a", "--out", "o"]).max_joints == 64
-    assert "files, or folders." in parser.format_help()
-    with pytest.raises(SystemExit):
-        parser.parse_args(["a.obj"])  # --out is required
+    assert parser.parse_args(["a", "--out", "o", "--overwrite", "--no_overwrite"]).overwrite is False
+    shown = " ".join(parser.format_help().split())
+    assert "files, or folders." in shown and "most joints. (type: int, default: 64)" in shown
+    (tmp_path / "rig.yaml").write_text("out: from_file\nmax_joints: 7\n")
+    from_file = parser.parse_args(["a", "--config", str(tmp_path / "rig.yaml"), "--max_joints", "9"])
+    assert (from_file.out, from_file.max_joints) == ("from_file", 9)  # the command line wins
+
+
+def test_the_overview_lists_every_subcommand_on_one_line(capsys):
+    assert entry.main(["--help"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    for name in ("fit", "validate", "test", "predict", "export", "rig", "evaluate"):
+        [line] = [line for line in lines if line.split()[:1] == [name]]
+        assert len(line.split()) > 2, line  # the name and what it does
+
+
+@pytest.mark.parametrize(("argv", "message"), [
+    (["rig", "a.obj"], "the following arguments are required: out"),
+    (["rig", "a.obj", "--out", "o", "--max_joints", "many"], 'Parser key "max_joints": Expected a <class \'int\'>'),
+    (["export", "--ckpt", "a.ckpt", "--out", "o", "--dtype", "float8"], 'Parser key "dtype"'),
+    (["evaluate", "--data", "d", "--out", "o", "--colour", "red"], "unrecognized arguments: --colour red"),
+])
+def test_a_bad_option_is_one_line_naming_it(argv, message, capsys):
+    assert entry.main(argv) == 2
+    [line] = capsys.readouterr().err.splitlines()
+    assert line.startswith(f"rig-lightning {argv[0]}: ") and message in line, line
 
 
 def test_without_a_shipped_model_rig_says_so_in_one_line(monkeypatch, tmp_path, capsys):
@@ -52,7 +76,7 @@ def test_the_shipped_model_is_the_default(monkeypatch, tmp_path):
     save_model(RigAnything.from_preset("tiny", sampling_steps=2), tmp_path / "shipped")
     monkeypatch.setattr("rig_lightning.export.shipped_model_dir", lambda: tmp_path / "shipped")
     (tmp_path / "a.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 2 3\nf 1 2 4\nf 1 3 4\nf 2 3 4\n")
-    args = ["rig", str(tmp_path / "a.obj"), "--out", str(tmp_path / "out"), "--max-joints", "2"]
+    args = ["rig", str(tmp_path / "a.obj"), "--out", str(tmp_path / "out"), "--max_joints", "2"]
     assert entry.main(args) == 0
     assert (tmp_path / "out" / "a.glb").is_file()
 

@@ -37,7 +37,7 @@ def capsule(path, scale=30.0, offset=(5.0, 100.0, -3.0)):
 
 def rig_args(tiny_model_dir, out, *inputs, joints=4):
     return ["rig", *map(str, inputs), "--out", str(out), "--model", str(tiny_model_dir),
-            "--max-joints", str(joints), "--min-joints", str(joints), "--samples", "2", "--seed", "7"]
+            "--max_joints", str(joints), "--min_joints", str(joints), "--samples", "2", "--seed", "7"]
 
 
 def test_the_glb_holds_the_predicted_rig_and_the_input_mesh(tiny_model_dir, tmp_path):
@@ -279,7 +279,7 @@ def test_rig_format_fbx_opens_in_blender(tiny_model_dir, tmp_path, preset):
     weights summing to 1, and posing a bone moves part of the mesh."""
     bpy = pytest.importorskip("bpy")
     path = capsule(tmp_path / "capsule.obj")
-    args = ["--format", "all", "--fbx-preset", preset]
+    args = ["--format", "all", "--fbx_preset", preset]
     assert main(rig_args(tiny_model_dir, tmp_path / "out", path, joints=5) + args) == 0
     (entry,) = json.loads((tmp_path / "out" / "summary.json").read_text())["inputs"]
     assert set(entry["outputs"]) == {"glb", "fbx", "rig_txt", "png"}
