@@ -126,7 +126,7 @@ def world_vertices(obj) -> np.ndarray:
 
 @pytest.mark.blender
 @pytest.mark.slow  # rig-lightning starts (torch) and rigs with the shipped model: seconds on an idle machine
-def test_the_operator_rigs_the_selected_mesh_in_blender(tmp_path, monkeypatch):
+def test_the_operator_rigs_the_selected_meshes_in_blender(tmp_path, monkeypatch, capfd):
     bpy = pytest.importorskip("bpy")
     import addon_utils
 
@@ -150,11 +150,18 @@ def test_the_operator_rigs_the_selected_mesh_in_blender(tmp_path, monkeypatch):
         settings.executable = str(tmp_path / "missing")
         with pytest.raises(RuntimeError, match="missing: no such program"):  # an ERROR report, one line
             bpy.ops.rig_lightning.rig()
+        points = bpy.data.objects.new("Points", bpy.data.meshes.new("Points"))  # vertices, no faces
+        points.data.from_pydata([(0, 0, 0), (1, 0, 0), (0, 1, 0)], [], [])
+        bpy.context.collection.objects.link(points)
+        points.select_set(True)
         settings.executable, settings.samples = program, 1
-        assert bpy.ops.rig_lightning.rig() == {"FINISHED"}
+        capfd.readouterr()
+        assert bpy.ops.rig_lightning.rig() == {"FINISHED"}  # one mesh rigged, the other a warning
+        assert "Warning: rig-lightning: object 'Points': the mesh has no faces" in capfd.readouterr().out
+        assert not points.hide_get()
 
         (armature,) = [obj for obj in bpy.data.objects if obj.type == "ARMATURE"]
-        (rigged,) = [obj for obj in bpy.data.objects if obj.type == "MESH" and obj is not original]
+        (rigged,) = [obj for obj in bpy.data.objects if obj.type == "MESH" and obj not in (original, points)]
         assert armature.name == "Sphere rig" and rigged.name == "Sphere rigged" and original.hide_get()
         assert rigged.parent is armature
         assert [m.object for m in rigged.modifiers if m.type == "ARMATURE"] == [armature]

@@ -109,14 +109,18 @@ class RIG_LIGHTNING_OT_rig(bpy.types.Operator):
         self.folder = Path(tempfile.mkdtemp(prefix="rig_lightning_"))
         depsgraph = context.evaluated_depsgraph_get()
         self.sources: dict[Path, str] = {}  # mesh file -> object name (names survive undo steps)
-        for index, obj in enumerate(o for o in context.selected_objects if o.type == "MESH"):
-            path = self.folder / f"mesh{index}.obj"
-            write_obj(obj, depsgraph, path)
-            self.sources[path] = obj.name
-        model = bpy.path.abspath(settings.model) if settings.model else ""
-        command = job.rig_command(executable, list(self.sources), self.folder / "rigged", settings.samples,
-                                  settings.seed, model)
-        self.run = job.RigJob(command, self.folder / "rigged")
+        try:
+            for index, obj in enumerate(o for o in context.selected_objects if o.type == "MESH"):
+                path = self.folder / f"mesh{index}.obj"
+                write_obj(obj, depsgraph, path)
+                self.sources[path] = obj.name
+            model = bpy.path.abspath(settings.model) if settings.model else ""
+            command = job.rig_command(executable, list(self.sources), self.folder / "rigged", settings.samples,
+                                      settings.seed, model)
+            self.run = job.RigJob(command, self.folder / "rigged")
+        except (job.RigJobError, OSError) as error:  # a program that does not start, a full disk
+            shutil.rmtree(self.folder, ignore_errors=True)
+            raise job.RigJobError(str(error)) from None
 
     def finish(self, context) -> set[str]:
         """Import what the run made and report it: one line per failed mesh."""
