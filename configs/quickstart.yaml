@@ -40,6 +40,8 @@ trainer:
       init_args:
         filename: last
         enable_version_counter: false
+    # predict: per test asset <key>.glb and <key>_rig.txt, and predictions.json, in <default_root_dir>/predictions
+    - class_path: rig_lightning.callbacks.RigWriter
     - class_path: lightning.pytorch.callbacks.EMAWeightAveraging
       init_args:
         decay: 0.995

@@ -1,7 +1,12 @@
-"""Callbacks of the training runs."""
+"""Callbacks of the runs: the validation summary line, and the writer of `rig-lightning predict`."""
 from __future__ import annotations
 
+import json
+import sys
+from pathlib import Path
+
 import lightning as L
+from lightning.pytorch.callbacks import BasePredictionWriter
 from lightning.pytorch.utilities import rank_zero_only
 
 from rig_lightning.preemption import SIGNALS
@@ -32,3 +37,51 @@ class PrintValidationMetrics(L.Callback):
         shown = [f"{label} {float(metrics[key]):.4f}" for key, label in SHOWN if key in metrics]
         print(f"[validation] epoch {trainer.current_epoch} step {trainer.global_step}: " + ", ".join(shown),
               flush=True)
+
+
+class RigWriter(BasePredictionWriter):
+    """Writes what `rig-lightning predict` rigs: per test asset, `<key>.glb` (its mesh with the
+    generated skeleton and skin weights), `<key>_rig.txt` (RigNet's format) and `<key>.png` (a
+    preview), the writers of `rig-lightning rig`; and `predictions.json`, per asset its joint count
+    and outputs or its error (`predictions_rank<r>.json` per rank under DDP). A failing asset is
+    recorded and the others are written.
+
+    Args:
+        output_dir: the folder written; default: `<trainer.default_root_dir>/predictions`.
+    """
+
+    def __init__(self, output_dir: str | None = None) -> None:
+        super().__init__(write_interval="batch")
+        self.output_dir = output_dir
+        self.entries: list[dict] = []
+
+    def folder(self, trainer: L.Trainer) -> Path:
+        return Path(self.output_dir or Path(trainer.default_root_dir) / "predictions")
+
+    def on_predict_epoch_start(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
+        self.entries = []
+        self.folder(trainer).mkdir(parents=True, exist_ok=True)
+
+    def write_on_batch_end(self, trainer: L.Trainer, pl_module: L.LightningModule, prediction: list[dict],
+                           batch_indices, batch: dict, batch_idx: int, dataloader_idx: int) -> None:
+        from rig_lightning.rig import Rig
+        from rig_lightning.rigging import describe_error, write_outputs
+
+        out = self.folder(trainer)
+        for item in prediction:
+            name = item["key"].replace("/", "_")
+            entry = {"key": item["key"], "joints": len(item["parents"])}
+            try:
+                rig = Rig(item["joints"], item["parents"], weights=item["weights"])
+                entry["outputs"] = write_outputs(out, name, item["vertices"], item["faces"], rig,
+                                                 item["vertex_normals"])
+            except Exception as error:  # noqa: BLE001 - a failing asset is recorded, the others written
+                entry["error"] = describe_error(Path(item["key"]), error)
+                print(f"rig-lightning predict: {entry['error']}", file=sys.stderr)
+            self.entries.append(entry)
+
+    def on_predict_epoch_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
+        written = sum("error" not in entry for entry in self.entries)
+        summary = {"written": written, "failed": len(self.entries) - written, "assets": self.entries}
+        name = "predictions.json" if trainer.world_size == 1 else f"predictions_rank{trainer.global_rank}.json"
+        (self.folder(trainer) / name).write_text(json.dumps(summary, indent=2) + "\n")

@@ -16,7 +16,9 @@ Added to plain LightningCLI:
   refused, and a resume whose budget or schedule (`training.schedule_of`) differs from its
   checkpoint's is refused unless `--change_budget=true` (docs/training.md, "Resuming");
 - every trainer gets `preemption.RunSignals`: SIGINT, SIGTERM and SLURM's requeue signal stop or
-  save the run at a point all ranks agree on.
+  save the run at a point all ranks agree on;
+- `predict` keeps no predictions in memory unless `--return_predictions=true`: the configs'
+  `callbacks.RigWriter` writes them batch by batch.
 """
 from __future__ import annotations
 
@@ -80,6 +82,9 @@ class RigLightningCLI(LightningCLI):
             check_loss_weights(self._get(self.config, "model").get("loss_weights") or {})
         except ValueError as error:
             self.parser.error(f'Parser key "model.loss_weights": {error}')
+        if self.subcommand == "predict" and self._get(self.config, "return_predictions") is None:
+            # callbacks.RigWriter writes each batch; kept in memory too they would grow with the test set
+            self.config["predict"]["return_predictions"] = False
 
     def instantiate_trainer(self, **kwargs) -> Trainer:
         """The trainer, its checkpoints without a `dirpath` sent to `<default_root_dir>/checkpoints`,

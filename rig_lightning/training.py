@@ -318,12 +318,25 @@ class RigLightningModule(L.LightningModule):
     # -- prediction -------------------------------------------------------------------------
 
     def predict_step(self, batch: dict, batch_idx: int) -> list[dict]:
+        """Rig every shape of a batch of `RigDataModule.predict_dataloader` (which carries the
+        meshes): the skeleton generated with the validation settings (the generator seeded by the
+        batch's keys) and each mesh vertex's 4 largest skin weights; what `callbacks.RigWriter`
+        writes."""
+        from rig_lightning.rigging import skin_vertices, vertex_normals
+
+        points, normals = batch["points"], batch["normals"]
+        generator = torch.Generator(device=points.device).manual_seed(batch_seed(batch["__key__"]))
         skeletons = self.network.generate(
-            batch["points"], batch["normals"], max_joints=self.network.config.max_joints,
+            points, normals, max_joints=self.network.config.max_joints, generator=generator,
             **self._generation_settings(),
         )
-        weights = self.network.skinning(batch["points"], batch["normals"], skeletons)
-        return [
-            {"key": key, "joints": s.joints.cpu(), "parents": s.parents.cpu(), "weights": w.cpu()}
-            for key, s, w in zip(batch["__key__"], skeletons, weights)
-        ]
+        rigs = []
+        for i, (key, skeleton) in enumerate(zip(batch["__key__"], skeletons)):
+            vertices, faces = batch["mesh_vertices"][i].cpu().numpy(), batch["mesh_faces"][i].cpu().numpy()
+            normal = vertex_normals(vertices, faces)
+            weights = skin_vertices(self.network, points[i], normals[i], skeleton,
+                                    torch.from_numpy(vertices).to(points), torch.from_numpy(normal).to(points))
+            rigs.append({"key": key, "joints": skeleton.joints.cpu().numpy(), "parents": skeleton.parents.cpu().numpy(),
+                         "score": skeleton.score, "vertices": vertices, "faces": faces, "vertex_normals": normal,
+                         "weights": weights})
+        return rigs

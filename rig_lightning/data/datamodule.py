@@ -4,6 +4,7 @@ Its `__init__` arguments are the `data:` section of the LightningCLI configs.
 """
 from __future__ import annotations
 
+import dataclasses
 import logging
 import os
 from collections import Counter
@@ -230,10 +231,11 @@ class RigDataModule(L.LightningDataModule):
         )
         return EpochLoader(stream, epoch_fn=self._current_epoch, **self._loader_kwargs())
 
-    def _eval_dataloader(self, split: str, agree: bool = True) -> DataLoader | list:
+    def _eval_dataloader(self, split: str, agree: bool = True, keep_mesh: bool = False) -> DataLoader | list:
         if self.specs[split] is None:
             return []  # Lightning skips the loop
-        stream = EvalStream(split, self._resolved(split), self.eval_config, self.batch_size, self.seed)
+        config = dataclasses.replace(self.eval_config, keep_mesh=keep_mesh)
+        stream = EvalStream(split, self._resolved(split), config, self.batch_size, self.seed)
         if agree:
             return EvalLoader(stream, self._strategy, **self._loader_kwargs())
         return DataLoader(stream, batch_size=None, **self._loader_kwargs())
@@ -245,7 +247,8 @@ class RigDataModule(L.LightningDataModule):
         return self._eval_dataloader("test")
 
     def predict_dataloader(self) -> DataLoader | list:
-        return self._eval_dataloader("test", agree=False)  # no collective per batch: uneven is fine
+        # no collective per batch: uneven is fine; the meshes, for the rigged files of callbacks.RigWriter
+        return self._eval_dataloader("test", agree=False, keep_mesh=True)
 
     # -- skip counts ------------------------------------------------------------------------
 
