@@ -161,6 +161,16 @@ def _json_safe(metrics: dict[str, float]) -> dict[str, float | None]:
     return {k: None if isinstance(v, float) and math.isnan(v) else v for k, v in metrics.items()}
 
 
+def listed_samples(data: str, split: str) -> int | None:
+    """The samples of `split` that a dataset folder's index.json lists (the progress bar's total);
+    None for a URL, a glob or a folder without an index."""
+    index = Path(data).expanduser() / "index.json"
+    if not index.is_file():
+        return None
+    counts = json.loads(index.read_text()).get("splits", {}).get(split, {})
+    return counts.get("num_samples") if isinstance(counts, dict) else None
+
+
 def evaluate(data: str, out: str | Path, model: str | None = None, samples: int | None = None, seed: int = 0,
              temperature: float | None = None, pointer_temperature: float | None = None,
              max_joints: int | None = None, split: str = "test",
@@ -201,10 +211,14 @@ def evaluate(data: str, out: str | Path, model: str | None = None, samples: int 
     stream = EvalStream(split, resolve_datasets(data, split), config, batch_size, seed)
     evaluation = Evaluation(network, options)
     skipped: Counter = Counter()
-    for index, batch in enumerate(tqdm(stream, desc="evaluate", unit="batch", file=sys.stderr)):
-        skipped.update({k.split("/", 1)[1]: n for k, n in batch.pop("__skipped__").items()})
+    progress = tqdm(total=listed_samples(data, split), desc="evaluate", unit="shape", file=sys.stderr)
+    for index, batch in enumerate(stream):
+        batch_skipped = {k.split("/", 1)[1]: n for k, n in batch.pop("__skipped__").items()}
+        skipped.update(batch_skipped)
         generator = torch.Generator().manual_seed(seed + index)
         evaluation.update(batch, generator, show=gallery - len(evaluation.shown))
+        progress.update(len(batch["points"]) + sum(batch_skipped.values()))  # skipped ones are done too
+    progress.close()
     metrics = evaluation.compute()
     if not metrics["num_shapes"]:
         raise DataError(f"{data}: no {split} sample could be evaluated (skipped: {dict(skipped) or 'none'})")

@@ -64,11 +64,12 @@ def expected_metrics(model, shard, seed):
     return {key: np.mean([row[key] for row in rows]) for key in rows[0]}, len(rows)
 
 
-def test_evaluate_equals_the_functional_metrics(tiny_model_dir, synthetic_shards, tmp_path):
+def test_evaluate_equals_the_functional_metrics(tiny_model_dir, synthetic_shards, tmp_path, capsys):
     out = tmp_path / "eval"
     code = main(["evaluate", "--model", str(tiny_model_dir), "--data", str(synthetic_shards), "--out", str(out),
                  "--max_joints", str(MAX_JOINTS), "--batch_size", "16", "--seed", "3", "--gallery", "2"])
     assert code == 0
+    assert "3/3 [" in capsys.readouterr().err  # the progress bar's total: the 3 test shapes of index.json
     report = json.loads((out / "metrics.json").read_text())
     want, count = expected_metrics(load_model(tiny_model_dir), synthetic_shards / "test-000000.tar", seed=3)
     assert report["num_shapes"] == count == 3 and report["num_invalid"] == 0
