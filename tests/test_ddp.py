@@ -21,6 +21,9 @@ from rig_lightning.cli import cli_main
 
 REPO = Path(__file__).resolve().parents[1]
 pytestmark = pytest.mark.slow
+# one child's bound: a 2-rank fit of the tiny network takes under a minute on 2 idle cores and
+# over 10 minutes under nice 19 beside a training run that holds both
+CHILD_LIMIT_S = 2400
 
 
 def free_port() -> int:
@@ -39,12 +42,30 @@ def ddp_env(env: dict[str, str]) -> dict[str, str]:
     return {**env, "MASTER_ADDR": "127.0.0.1", "MASTER_PORT": str(free_port())}
 
 
+def start_ranks(subcommand: str, args: list[str], env: dict[str, str], ranks: int,
+                run_dir: Path) -> subprocess.Popen:
+    """Rank 0 in a child process of its own process group (Lightning starts the other ranks from it)."""
+    return subprocess.Popen(ddp_command(subcommand, args, ranks), cwd=run_dir, env=ddp_env(env), text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
+
+
+def end_ranks(child: subprocess.Popen) -> None:
+    """Kill whatever of the ranks' process group is left: the other ranks outlive a killed rank 0."""
+    try:
+        os.killpg(child.pid, signal.SIGKILL)
+    except ProcessLookupError:
+        pass
+
+
 def ddp_run(run_dir: Path, args: list[str], env: dict[str, str], subcommand: str = "fit",
             ranks: int = 2) -> list[dict]:
     """Run `subcommand` on `ranks` CPU ranks in a child process; the ranks' records (probes.RankProbe)."""
-    done = subprocess.run(ddp_command(subcommand, args, ranks), check=False, cwd=run_dir, env=ddp_env(env),
-                          capture_output=True, text=True, timeout=600)
-    assert done.returncode == 0, done.stderr[-4000:]
+    child = start_ranks(subcommand, args, env, ranks, run_dir)
+    try:
+        _, stderr = child.communicate(timeout=CHILD_LIMIT_S)
+    finally:
+        end_ranks(child)
+    assert child.returncode == 0, stderr[-4000:]
     return [json.loads((run_dir / f"rank{rank}.json").read_text()) for rank in range(ranks)]
 
 
@@ -131,24 +152,23 @@ def alive(pid: int) -> bool:
     return state != "Z"
 
 
-@pytest.mark.timeout(1200)
+@pytest.mark.timeout(CHILD_LIMIT_S + 600)
 def test_sigterm_during_validation_ends_every_rank(tmp_path, synthetic_shards, tiny_fit_args, clean_env):
     # one validation shard of 8 shapes, 4 per rank, each batch (of one) held 2 s by SlowValidation
     args = [*tiny_fit_args(tmp_path, 4), f"--data.val={synthetic_shards}/train-000000.tar", "--data.batch_size=1",
             "--trainer.callbacks+=probes.SlowValidation"]
-    child = subprocess.Popen(ddp_command("fit", args, 2), cwd=tmp_path, env=ddp_env(clean_env),
-                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    child = start_ranks("fit", args, clean_env, 2, tmp_path)
     markers = [tmp_path / f"validating{rank}" for rank in (0, 1)]
     try:
-        wait_for(lambda: all(marker.exists() for marker in markers), 900, "both ranks to start validating")
+        wait_for(lambda: all(marker.exists() for marker in markers), CHILD_LIMIT_S,
+                 "both ranks to start validating")
         pids = [int(marker.read_text()) for marker in markers]
         assert pids[0] == child.pid
         child.send_signal(signal.SIGTERM)  # to rank 0 only, as `kill PID` does
-        _, stderr = child.communicate(timeout=120)
-        wait_for(lambda: not alive(pids[1]), 60, "rank 1 to end")
+        _, stderr = child.communicate(timeout=600)  # the ranks' agreement, within the watchdog's 45 s
+        wait_for(lambda: not alive(pids[1]), 300, "rank 1 to end")
     finally:
-        if child.poll() is None:
-            child.kill()
+        end_ranks(child)
     assert child.returncode == 128 + signal.SIGTERM, stderr[-4000:]
     assert "SIGTERM received: every rank stops here" in stderr
     [log] = (tmp_path / "quickstart").glob("version_*/metrics.csv")
