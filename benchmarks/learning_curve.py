@@ -27,8 +27,11 @@ instead if that comes first; the learning rate stays at its peak after warmup un
 `--anneal` decays it over those N steps (the recipe's cosine). Every validation appends a row
 to the CSV: minutes of training, samples seen, step, the learning rate, the stretch (0, then
 one more per resume), how busy the machine was (load, cpu_per_second), and every logged value
-(val/cd_j2j, val/iou, val/joint_count_error, val/connectivity_accuracy, val/skin_avg_l1,
-val/random_cd_j2j, the loss terms, the last train losses).
+(val/cd_j2j, val/iou, val/joint_count_error, val/connectivity_accuracy, val/skin_points_avg_l1,
+val/random_cd_j2j, the loss terms, the last train losses). A CSV written before validation's
+skinning scores were named `val/skin_points_*` (they are on the sampled points, not the mesh
+vertices `evaluate` scores) is read with its `val/skin_*` columns renamed, so `table` and `plot`
+read both, and a resume rewrites it whole with today's names.
 """
 
 from __future__ import annotations
@@ -49,9 +52,12 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 from rig_lightning.cli import cli_main  # noqa: E402
+from rig_lightning.training import POINT_SKIN_NAMES  # noqa: E402
 
 PLOTTED = ("val/cd_j2j", "val/iou", "val/joint_count_error", "val/connectivity_accuracy",
-           "val/skin_avg_l1", "val/joint")
+           "val/skin_points_avg_l1", "val/joint")
+# a CSV's column under its old name -> today's (validation's skinning scores, named apart from evaluate's)
+OLD_COLUMNS = {f"val/{old}": f"val/{new}" for old, new in POINT_SKIN_NAMES.items()}
 
 
 class TrainingClock(L.Callback):
@@ -176,14 +182,16 @@ def pack(ckpt: Path, out: Path) -> None:
 
 
 def read_curve(path: Path) -> list[dict[str, float]]:
-    """The rows of a CSV written by `run` (empty cells left out)."""
+    """The rows of a CSV written by `run` (empty cells left out), old column names read as
+    today's (`OLD_COLUMNS`)."""
     with path.open() as file:
-        return [{k: float(v) for k, v in row.items() if v != ""} for row in csv.DictReader(file)]
+        return [{OLD_COLUMNS.get(k, k): float(v) for k, v in row.items() if v != ""}
+                for row in csv.DictReader(file)]
 
 
 TABLE_COLUMNS = {"minutes": "{:.1f}", "samples": "{:.0f}", "val/cd_j2j": "{:.3f}",
                  "val/iou": "{:.3f}", "val/joint_count_error": "{:.1f}",
-                 "val/connectivity_accuracy": "{:.3f}", "val/skin_avg_l1": "{:.3f}",
+                 "val/connectivity_accuracy": "{:.3f}", "val/skin_points_avg_l1": "{:.3f}",
                  "val/joint": "{:.3f}"}
 
 

@@ -21,7 +21,7 @@ SHOWN = (  # (logged key, printed label) of the validation summary line
     ("val/joint_count_error", "joint-count error"),
     ("val/cd_b2b", "CD-B2B"),
     ("val/connectivity_accuracy", "connectivity acc."),
-    ("val/skin_avg_l1", "skin L1"),
+    ("val/skin_points_avg_l1", "skin L1 (points)"),
 )
 
 

@@ -31,6 +31,9 @@ from rig_lightning.viz import figure_to_png, skeleton_figure
 NETWORK_INPUTS = ("points", "normals", "joints", "parents", "num_joints", "skin")
 STAGES = ("val", "test")
 LOSS_TERMS = ("joint", "pointer", "connect", "skinning")  # the terms RigAnything.forward returns
+# validation scores skinning on the sampled points, `evaluate` on the mesh vertices (docs/metrics.md):
+# logged apart (val/skin_points_avg_l1, ...) so the two are never read as one number
+POINT_SKIN_NAMES = {name: name.replace("skin_", "skin_points_", 1) for name in SkinningMetrics.score_names}
 # Lightning advises sync_dist=True for every epoch-level value under DDP; ours are synced already
 warnings.filterwarnings("ignore", ".*when logging on epoch level in distributed setting", PossibleUserWarning)
 
@@ -287,7 +290,8 @@ class RigLightningModule(L.LightningModule):
             for name, metric in scores.items():
                 computed = metric.compute()
                 if isinstance(computed, dict):  # every class reports num_shapes; the skeleton's is kept
-                    values.update({k: v for k, v in computed.items() if name == "skeleton" or k != "num_shapes"})
+                    values.update({POINT_SKIN_NAMES.get(k, k): v for k, v in computed.items()
+                                   if name == "skeleton" or k != "num_shapes"})
                 else:
                     values[name] = float(computed)
             self.log_dict({f"{stage}/{k}": float(v) for k, v in values.items()}, sync_dist=False)

@@ -96,7 +96,7 @@ def test_quickstart_trains_and_prints_the_validation_metrics(tmp_path, tiny_fit_
     [log] = (tmp_path / "quickstart").glob("version_*/metrics.csv")
     [logged] = [row for row in csv.DictReader(log.open()) if row.get("val/cd_j2j")]
     for label, key in (("CD-J2J", "val/cd_j2j"), ("random joints CD-J2J", "val/random_cd_j2j"),
-                       ("IoU", "val/iou"), ("skin L1", "val/skin_avg_l1"), ("loss", "val/loss")):
+                       ("IoU", "val/iou"), ("skin L1 (points)", "val/skin_points_avg_l1"), ("loss", "val/loss")):
         assert float(printed[label]) == pytest.approx(float(logged[key]), abs=1e-4), label
     assert (tmp_path / "checkpoints" / "last.ckpt").is_file()
 

@@ -91,9 +91,12 @@ def test_validation_logs_losses_metrics_and_a_picture_per_epoch(fitted):
     validated = [row for row in rows if row.get("val/cd_j2j")]
     assert [int(row["step"]) for row in validated] == [1, 3]  # Lightning logs epoch ends at step - 1
     for key in ("val/loss", "val/joint", "val/connect", "val/skinning", "val/iou", "val/cd_b2b",
-                "val/connectivity_accuracy", "val/skin_avg_l1", "val/random_cd_j2j",
+                "val/connectivity_accuracy", "val/skin_points_precision", "val/skin_points_recall",
+                "val/skin_points_avg_l1", "val/skin_points_max_l1", "val/random_cd_j2j",
                 "val/joint_count_error"):
         assert all(row[key] != "" for row in validated), key
+    # skinning on the sampled points is named apart from evaluate's mesh-vertex skin_* scores
+    assert not [key for key in rows[0] if key.startswith("val/skin_") and "points" not in key]
     assert all(float(row["val/num_shapes"]) == 2 for row in validated)  # generation_shapes
     assert any(row.get("train/joint") for row in rows)
     pictures = sorted(p.name for p in (log_dir / "images").glob("*.png"))
