@@ -8,7 +8,7 @@ The mesh is a procedural humanoid (`rig-data synth`'s generator, seed 0), subdiv
 triangle into four, the new vertices on the edges' midpoints) until it has at least `--vertices`
 vertices, written as an OBJ. Two rows, each the best of `--repeats` runs after one warm-up run:
 
-- Python: `rigging.rig_file`, what `rig` does for each mesh once the model is loaded (load the
+- Python: `rig_command.rig_file`, what `rig` does for each mesh once the model is loaded (load the
   file, generate the best of the model's skeleton count, skin, write GLB, RigNet txt and PNG),
   with the settings `rig` takes by default (the model's generation settings); its stages
   are the best of each over the runs;
@@ -36,8 +36,9 @@ import trimesh
 from harness import load_average, machine
 
 from data_tools.synth.generate import generate_asset
-from rig_lightning.export import generation_of, load_model, resolve_model_path
-from rig_lightning.rigging import RigOptions, rig_file
+from rig_lightning.model_files import generation_of, load_model, resolve_model_path
+from rig_lightning.inference import RigOptions
+from rig_lightning.rig_command import rig_file
 
 STAGES = ("load", "generate", "skin", "write")
 TARGET_SECONDS = 1.0
@@ -115,7 +116,7 @@ def main() -> None:
     print()
     print(f"| {'row':<50} | {'seconds':>8} | {'/ target':>8} |")
     print(f"|{'-' * 52}|{'-' * 10}|{'-' * 10}|")
-    rows = [("Python: rigging.rig_file (model loaded once)", total)]
+    rows = [("Python: rig_command.rig_file (model loaded once)", total)]
     if cli is not None:
         rows.append(("CLI: rig-lightning rig, end to end (a new process)", cli))
     for name, seconds in rows:

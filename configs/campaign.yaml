@@ -50,7 +50,7 @@ trainer:
       init_args:
         filename: last
         enable_version_counter: false
-    - class_path: rig_lightning.data.datamodule.SkipReport
+    - class_path: rig_lightning.callbacks.SkipReport
     - class_path: lightning.pytorch.callbacks.EMAWeightAveraging
       init_args:
         decay: 0.995

@@ -53,7 +53,7 @@ trainer:
       init_args:
         filename: last
         enable_version_counter: false
-    - class_path: rig_lightning.data.datamodule.SkipReport  # data/{split}_{reason}: assets skipped
+    - class_path: rig_lightning.callbacks.SkipReport  # data/{split}_{reason}: assets skipped
     # predict: per test asset <key>.glb and <key>_rig.txt, and predictions.json, in <default_root_dir>/predictions
     - class_path: rig_lightning.callbacks.RigWriter
     - class_path: lightning.pytorch.callbacks.EMAWeightAveraging

@@ -29,7 +29,7 @@ COMMANDS = {  # subcommand -> one line of `rig-lightning --help`
 }
 TYPED = {  # the subcommands that are typed functions: (module, function)
     "export": ("rig_lightning.export", "export"),
-    "rig": ("rig_lightning.rigging", "rig"),
+    "rig": ("rig_lightning.rig_command", "rig"),
     "evaluate": ("rig_lightning.evaluate", "evaluate"),
 }
 POSITIONAL = {"rig": "inputs"}  # the parameter typed without a flag, where there is one
@@ -74,7 +74,7 @@ def run_command(name: str, argv: list[str]) -> int:
     from jsonargparse import ArgumentError
 
     from rig_lightning.data import DataError
-    from rig_lightning.export import ModelError
+    from rig_lightning.model_files import ModelError
 
     module, attribute = TYPED[name]
     function = getattr(importlib.import_module(module), attribute)

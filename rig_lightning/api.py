@@ -15,12 +15,12 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from rig_lightning.export import generation_of, resolve_model_path
-from rig_lightning.export import load_model as load_model_file
+from rig_lightning.model_files import generation_of, resolve_model_path
+from rig_lightning.model_files import load_model as load_model_file
 from rig_lightning.io.mesh import check_mesh
 from rig_lightning.model import RigAnything
 from rig_lightning.rig import Frame
-from rig_lightning.rigging import RigOptions, generate_skeleton, skin_mesh
+from rig_lightning.inference import RigOptions, generate_skeleton, skin_mesh
 
 
 @dataclass

@@ -1,4 +1,5 @@
-"""Callbacks of the runs: the validation summary line, and the writer of `rig-lightning predict`."""
+"""The callbacks of the runs: the validation summary line, the skipped-data counts, and the writer
+of `rig-lightning predict`."""
 from __future__ import annotations
 
 import json
@@ -9,6 +10,7 @@ import lightning as L
 from lightning.pytorch.callbacks import BasePredictionWriter
 from lightning.pytorch.utilities import rank_zero_only
 
+from rig_lightning.data.datamodule import RigDataModule
 from rig_lightning.preemption import SIGNALS
 
 SHOWN = (  # (logged key, printed label) of the validation summary line
@@ -39,6 +41,29 @@ class PrintValidationMetrics(L.Callback):
               flush=True)
 
 
+class SkipReport(L.Callback):
+    """Logs `data/{split}_{reason}` (summed over ranks) at the end of every epoch.
+
+    Every rank logs every reason, so the cross-rank sums line up even where nothing was skipped.
+    """
+
+    def _report(self, trainer: L.Trainer, pl_module: L.LightningModule, split: str) -> None:
+        datamodule = trainer.datamodule
+        if not isinstance(datamodule, RigDataModule):
+            return
+        for reason, count in datamodule.report_skipped(split).items():
+            pl_module.log(f"data/{split}_{reason}", float(count), reduce_fx="sum", sync_dist=True)
+
+    def on_train_epoch_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
+        self._report(trainer, pl_module, "train")
+
+    def on_validation_epoch_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
+        self._report(trainer, pl_module, "val")
+
+    def on_test_epoch_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
+        self._report(trainer, pl_module, "test")
+
+
 class RigWriter(BasePredictionWriter):
     """Writes what `rig-lightning predict` rigs: per test asset, `<key>.glb` (its mesh with the
     generated skeleton and skin weights), `<key>_rig.txt` (RigNet's format) and `<key>.png` (a
@@ -65,7 +90,8 @@ class RigWriter(BasePredictionWriter):
     def write_on_batch_end(self, trainer: L.Trainer, pl_module: L.LightningModule, prediction: list[dict],
                            batch_indices, batch: dict, batch_idx: int, dataloader_idx: int) -> None:
         from rig_lightning.rig import Rig
-        from rig_lightning.rigging import describe_error, write_outputs
+        from rig_lightning.inference import write_outputs
+        from rig_lightning.rig_command import describe_error
 
         out = self.folder(trainer)
         for item in prediction:

@@ -1,4 +1,4 @@
-"""`rig-lightning evaluate`: the rigging metrics of METRICS.md for a model on a set of shards.
+"""`rig-lightning evaluate`: the rigging metrics of docs/metrics.md for a model on a set of shards.
 
 Every sample is read once by the evaluation stream (`data.EvalStream`: the points, normals and
 BFS order of validation, drawn from a generator seeded by (seed, asset key)), and scored three
@@ -29,10 +29,10 @@ import torch
 from torchmetrics import MeanMetric
 
 from rig_lightning.data import DataError, EvalStream, ExampleConfig, resolve_datasets
-from rig_lightning.export import ModelError, generation_of, load_model, resolve_model_path
+from rig_lightning.model_files import ModelError, generation_of, load_model, resolve_model_path
 from rig_lightning.metrics import ConnectivityMetrics, SkeletonMetrics, SkinningMetrics
 from rig_lightning.model import RigAnything, Skeleton
-from rig_lightning.rigging import skin_vertices, vertex_normals
+from rig_lightning.inference import skin_vertices, vertex_normals
 from rig_lightning.training import unpad
 from rig_lightning.viz import figure_to_png, skeleton_figure
 

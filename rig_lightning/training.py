@@ -259,7 +259,7 @@ class RigLightningModule(L.LightningModule):
         parents = self.network.predict_parents(points, normals, list(gt_joints))
         self.metrics[f"{stage}_connectivity"].update(parents, gt_joints, gt_parents)
         gt_skeletons = [type(predicted[0])(joints=j, parents=p) for j, p in zip(gt_joints, gt_parents)]
-        weights = self.network.skinning(points, normals, gt_skeletons)
+        weights = self.network.skin_weights(points, normals, gt_skeletons)
         gt_weights = [batch["skin"][i, :, : len(j)] for i, j in enumerate(gt_joints)]
         self.metrics[f"{stage}_skinning"].update(weights, gt_weights)
         for skeleton, joints in zip(predicted, gt_joints):
@@ -326,7 +326,7 @@ class RigLightningModule(L.LightningModule):
         meshes): the skeleton generated with the validation settings (the generator seeded by the
         batch's keys) and each mesh vertex's 4 largest skin weights; what `callbacks.RigWriter`
         writes."""
-        from rig_lightning.rigging import skin_vertices, vertex_normals
+        from rig_lightning.inference import skin_vertices, vertex_normals
 
         points, normals = batch["points"], batch["normals"]
         generator = torch.Generator(device=points.device).manual_seed(batch_seed(batch["__key__"]))

@@ -33,7 +33,7 @@ import webdataset as wds
 from rig_lightning.data import ExampleConfig
 from rig_lightning.data.sources import resolve_datasets
 from rig_lightning.data.streams import EvalStream
-from rig_lightning.export import load_model
+from rig_lightning.model_files import load_model
 from rig_lightning.io.shards import decode_sample
 from rig_lightning.metrics.functional import cd_j2j, joint_matching
 from rig_lightning.training import unpad

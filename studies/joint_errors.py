@@ -30,7 +30,7 @@ from scipy.spatial import cKDTree
 from rig_lightning.data import ExampleConfig
 from rig_lightning.data.sources import resolve_datasets
 from rig_lightning.data.streams import EvalStream
-from rig_lightning.export import load_model
+from rig_lightning.model_files import load_model
 from rig_lightning.model.rig_anything import END_JOINT
 from rig_lightning.training import unpad
 

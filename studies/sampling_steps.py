@@ -23,7 +23,7 @@ import torch
 
 from rig_lightning.data import EvalStream, ExampleConfig, resolve_datasets
 from rig_lightning.evaluate import EvalOptions, Evaluation
-from rig_lightning.export import load_model, resolve_model_path
+from rig_lightning.model_files import load_model, resolve_model_path
 from rig_lightning.model import RigAnything
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))  # the machine line of the speed benchmarks

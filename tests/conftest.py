@@ -75,7 +75,7 @@ def tiny_model_dir(tmp_path_factory) -> Path:
     """An exported tiny network (random weights, seeded) with 5 sampling steps."""
     import torch
 
-    from rig_lightning.export import save_model
+    from rig_lightning.model_files import save_model
     from rig_lightning.model import RigAnything
 
     torch.manual_seed(0)

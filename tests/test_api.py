@@ -55,7 +55,7 @@ def test_the_seed_repeats_a_rig_and_max_joints_caps_it(tiny):
 
 
 def test_a_model_path_loads_like_load_model(tmp_path, tiny):
-    from rig_lightning.export import save_model
+    from rig_lightning.model_files import save_model
 
     save_model(tiny, tmp_path / "m")
     loaded = rig_lightning.load_model(str(tmp_path / "m"))

@@ -11,11 +11,11 @@ import torch
 from rig_lightning.__main__ import main
 from rig_lightning.data import ExampleConfig, collate
 from rig_lightning.data.examples import key_generator, make_example
-from rig_lightning.export import load_model
+from rig_lightning.model_files import load_model
 from rig_lightning.io.shards import decode_sample
 from rig_lightning.metrics import functional as F
 from rig_lightning.model import Skeleton
-from rig_lightning.rigging import vertex_normals
+from rig_lightning.inference import vertex_normals
 
 MAX_JOINTS = 8  # generated joints: keeps the untrained tiny model quick
 
@@ -48,7 +48,7 @@ def expected_metrics(model, shard, seed):
         rows = []
         for i, (asset, example) in enumerate(zip(assets, examples)):
             vertices = asset.vertices  # shards are in the metric frame
-            (weights,) = model.skinning(points[i : i + 1], normals[i : i + 1], [Skeleton(*gt[i])],
+            (weights,) = model.skin_weights(points[i : i + 1], normals[i : i + 1], [Skeleton(*gt[i])],
                                         query=[torch.from_numpy(vertices)],
                                         query_normals=[torch.from_numpy(vertex_normals(vertices, asset.faces))])
             gj, gp = example.joints, example.parents

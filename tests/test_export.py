@@ -11,7 +11,7 @@ from lightning.pytorch.callbacks import EMAWeightAveraging, ModelCheckpoint
 
 from rig_lightning.__main__ import main
 from rig_lightning.data import RigDataModule
-from rig_lightning.export import (
+from rig_lightning.model_files import (
     CONFIG_FILE, GENERATION_FILE, WEIGHTS_FILE, GenerationSettings, ModelError, load_model, read_checkpoint,
     save_model,
 )

@@ -12,7 +12,7 @@ import trimesh
 
 import rig_lightning
 from rig_lightning.__main__ import main
-from rig_lightning.export import GENERATION_FILE, GenerationSettings, ModelError, load_model, save_model
+from rig_lightning.model_files import GENERATION_FILE, GenerationSettings, ModelError, load_model, save_model
 from rig_lightning.model import RigAnything
 
 pytestmark = pytest.mark.usefixtures("single_thread")

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from rig_lightning import __main__ as entry
-from rig_lightning.export import save_model
+from rig_lightning.model_files import save_model
 from rig_lightning.model import RigAnything
 
 
@@ -65,7 +65,7 @@ def test_a_bad_option_is_one_line_naming_it(argv, message, capsys):
 
 
 def test_without_a_shipped_model_rig_says_so_in_one_line(monkeypatch, tmp_path, capsys):
-    monkeypatch.setattr("rig_lightning.export.shipped_model_dir", lambda: None)
+    monkeypatch.setattr("rig_lightning.model_files.shipped_model_dir", lambda: None)
     assert entry.main(["rig", str(tmp_path / "a.obj"), "--out", str(tmp_path / "out")]) == 2
     assert capsys.readouterr().err == (
         "rig-lightning rig: no shipped model in this install; pass --model DIR or a .ckpt\n"
@@ -74,7 +74,7 @@ def test_without_a_shipped_model_rig_says_so_in_one_line(monkeypatch, tmp_path, 
 
 def test_the_shipped_model_is_the_default(monkeypatch, tmp_path):
     save_model(RigAnything.from_preset("tiny", sampling_steps=2), tmp_path / "shipped")
-    monkeypatch.setattr("rig_lightning.export.shipped_model_dir", lambda: tmp_path / "shipped")
+    monkeypatch.setattr("rig_lightning.model_files.shipped_model_dir", lambda: tmp_path / "shipped")
     (tmp_path / "a.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 2 3\nf 1 2 4\nf 1 3 4\nf 2 3 4\n")
     args = ["rig", str(tmp_path / "a.obj"), "--out", str(tmp_path / "out"), "--max_joints", "2"]
     assert entry.main(args) == 0

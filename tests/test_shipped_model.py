@@ -10,7 +10,7 @@ import trimesh
 
 from data_tools.synth.generate import generate_asset
 from rig_lightning.__main__ import main
-from rig_lightning.export import load_model, shipped_model_dir
+from rig_lightning.model_files import load_model, shipped_model_dir
 from rig_lightning.io.gltf import read_gltf
 from rig_lightning.io.rignet import read_rignet
 from rig_lightning.model import PRESETS

@@ -12,7 +12,6 @@ from collections.abc import Callable, Iterator
 
 import lightning as L
 import torch
-from lightning.pytorch.callbacks import Callback
 from lightning.pytorch.strategies import Strategy
 from torch.utils.data import DataLoader
 
@@ -268,24 +267,10 @@ class RigDataModule(L.LightningDataModule):
         return counts
 
 
-class SkipReport(Callback):
-    """Logs `data/{split}_{reason}` (summed over ranks) at the end of every epoch.
+def __getattr__(name: str):
+    # the saved configs of earlier runs (results/*/config.yaml) name the callback by this path
+    if name == "SkipReport":
+        from rig_lightning.callbacks import SkipReport
 
-    Every rank logs every reason, so the cross-rank sums line up even where nothing was skipped.
-    """
-
-    def _report(self, trainer: L.Trainer, pl_module: L.LightningModule, split: str) -> None:
-        datamodule = trainer.datamodule
-        if not isinstance(datamodule, RigDataModule):
-            return
-        for reason, count in datamodule.report_skipped(split).items():
-            pl_module.log(f"data/{split}_{reason}", float(count), reduce_fx="sum", sync_dist=True)
-
-    def on_train_epoch_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
-        self._report(trainer, pl_module, "train")
-
-    def on_validation_epoch_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
-        self._report(trainer, pl_module, "val")
-
-    def on_test_epoch_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
-        self._report(trainer, pl_module, "test")
+        return SkipReport
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -189,8 +189,8 @@ def _autoregress(model, ctx, points: Tensor, max_joints: int, min_count: Tensor,
         if k == 0:
             parent = torch.full((n,), -1, dtype=torch.long, device=device)
         else:
-            fused = model.fused(z[:, None], j[:, None], index)  # (n, 1, d)
-            logits = model.connect_logits(fused, keys[:, :k])[:, 0].float()  # (n, k + 1)
+            fused = model.fuse_tokens(z[:, None], j[:, None], index)  # (n, 1, d)
+            logits = model.parent_logits(fused, keys[:, :k])[:, 0].float()  # (n, k + 1)
             logits[:, k] = logits[:, k].masked_fill(k < min_count, float("-inf"))  # no stop yet
             log_q = logits.log_softmax(-1)
             parent = log_q.argmax(-1)  # == k: "self", i.e. stop

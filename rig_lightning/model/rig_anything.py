@@ -110,7 +110,7 @@ class RigAnything(nn.Module):
         out = self.transformer(x, hybrid_mask(shape.shape[1], skeleton.shape[1] + 1, x.device))
         return out[:, : shape.shape[1]], out[:, shape.shape[1] :]
 
-    def fused(self, context: Tensor, joints: Tensor, index: Tensor) -> Tensor:
+    def fuse_tokens(self, context: Tensor, joints: Tensor, index: Tensor) -> Tensor:
         """Z'_k = F(Z_k, E(j_k), pos(k)): (B, N, d) contexts, (B, N, 3) joints, (N,) indices."""
         tok = self.skeleton_tokenizer
         pos = tok.pos(index).expand_as(context)
@@ -155,7 +155,7 @@ class RigAnything(nn.Module):
         log_prob = logits.float().log_softmax(-1)[rows, choice]
         return torch.where(ended[:, None], end, joint), log_prob, ended
 
-    def connect_logits(self, fused: Tensor, keys: Tensor) -> Tensor:
+    def parent_logits(self, fused: Tensor, keys: Tensor) -> Tensor:
         """(B, N, d) fused contexts, (B, M, d) joint keys -> (B, N, M + 1) logits; the last
         column is "self" (stop)."""
         stop = self.stop_key.expand(len(fused), 1, -1)
@@ -165,10 +165,10 @@ class RigAnything(nn.Module):
     # training
 
     def forward(self, points: Tensor, normals: Tensor | None, joints: Tensor, parents: Tensor,
-                num_joints: Tensor, skin: Tensor) -> dict[str, Tensor]:
+                num_joints: Tensor, skin_targets: Tensor) -> dict[str, Tensor]:
         """Teacher-forced losses for a batch (docs/contracts.md): points, normals (B, L, 3);
         joints (B, J, 3) zero padded; parents (B, J) (-1: root, padding); num_joints (B,);
-        skin (B, L, J). Returns ``joint`` (eps- or v-MSE, or MSE for the l2 head), ``pointer``
+        skin_targets (B, L, J) GT weights. Returns ``joint`` (eps- or v-MSE, or MSE for the l2 head), ``pointer``
         (with a joint pointer only: its cross-entropy), ``connect`` (BCE on the candidate
         softmax, summed over candidates, averaged over steps), ``skinning`` (weighted
         cross-entropy averaged over points) and their sum ``loss``.
@@ -177,7 +177,7 @@ class RigAnything(nn.Module):
         training mode with `prefix_noise`, the skeleton tokens see the joints plus Gaussian noise.
         """
         kmax = int(num_joints.max())
-        joints, parents, skin = joints[:, :kmax], parents[:, :kmax], skin[..., :kmax]
+        joints, parents, skin_targets = joints[:, :kmax], parents[:, :kmax], skin_targets[..., :kmax]
         seen = joints  # what the skeleton tokens see; every target below is the exact joint
         if self.training and self.config.prefix_noise > 0:
             # generation feeds the network its own inexact joints, teacher forcing exact ones
@@ -200,7 +200,7 @@ class RigAnything(nn.Module):
                                                             has_target)
 
         # connectivity: candidates i < k, plus "self" (column kmax) always
-        logits = self.connect_logits(self.fused(out, target, steps), keys)  # (B, kmax+1, kmax+1)
+        logits = self.parent_logits(self.fuse_tokens(out, target, steps), keys)  # (B, kmax+1, kmax+1)
         cand = (steps[None, :] < steps[:, None]) | (steps[None, :] == kmax)  # (k, i)
         decides = has_target & (steps >= 1)  # the root makes no choice
         label = torch.where(real & decides, F.pad(parents, (0, 1)), kmax)  # self at the end step
@@ -214,7 +214,7 @@ class RigAnything(nn.Module):
         # skinning: softmax over the shape's own joints, cross-entropy weighted by GT weights
         skin_logits = self.skin(shape, keys).float()  # (B, L, kmax)
         skin_logits = skin_logits.masked_fill(~real[:, None, :kmax], _MASKED)
-        skin_loss = -(skin.float() * skin_logits.log_softmax(-1)).sum(-1).mean()
+        skin_loss = -(skin_targets.float() * skin_logits.log_softmax(-1)).sum(-1).mean()
 
         losses = {"joint": joint_loss, "connect": connect_loss, "skinning": skin_loss}
         if pointer_loss is not None:
@@ -266,7 +266,7 @@ class RigAnything(nn.Module):
         return generation.predict_parents(self, points, normals, joints)
 
     @torch.no_grad()
-    def skinning(self, points: Tensor, normals: Tensor | None, skeletons: list[Skeleton],
+    def skin_weights(self, points: Tensor, normals: Tensor | None, skeletons: list[Skeleton],
                  query: Tensor | list[Tensor] | None = None,
                  query_normals: Tensor | list[Tensor] | None = None) -> list[Tensor]:
         """Skin weights of `query` points (default: the input points) over each skeleton's joints.

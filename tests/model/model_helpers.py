@@ -25,7 +25,7 @@ def random_batch(num_points: int, max_joints: int, counts: list[int], seed: int 
     logits = torch.randn(batch_size, num_points, max_joints, generator=g)
     skin = logits.masked_fill(~own, float("-inf")).softmax(-1)
     return dict(points=points, normals=normals, joints=joints, parents=parents,
-                num_joints=num_joints, skin=skin)
+                num_joints=num_joints, skin_targets=skin)
 
 
 def stick_rig(num_points: int, seed: int = 0) -> dict:

@@ -83,7 +83,7 @@ def test_losses_ignore_padding(tiny):
     longer = {k: v.clone() for k, v in batch.items()}
     longer["joints"] = torch.cat([batch["joints"], torch.zeros(2, 5, 3)], 1)
     longer["parents"] = torch.cat([batch["parents"], torch.full((2, 5), -1)], 1)
-    longer["skin"] = torch.cat([batch["skin"], torch.zeros(2, 32, 5)], 2)
+    longer["skin_targets"] = torch.cat([batch["skin_targets"], torch.zeros(2, 32, 5)], 2)
     for other in (noisy, longer):
         torch.manual_seed(0)
         losses = tiny(**other)
@@ -102,8 +102,8 @@ def test_connectivity_loss_is_the_bce_of_the_paper():
         _, out = model.encode(batch["points"], batch["normals"], batch["joints"][:, :2],
                               batch["parents"][:, :2])
         target = torch.cat([batch["joints"][:, :2], torch.tensor([[END_JOINT]])], 1)
-        fused = model.fused(out, target, torch.arange(3))
-        logits = model.connect_logits(fused, out[:, 1:])[0]  # (3 steps, 3 candidates)
+        fused = model.fuse_tokens(out, target, torch.arange(3))
+        logits = model.parent_logits(fused, out[:, 1:])[0]  # (3 steps, 3 candidates)
 
     def bce(scores, label):
         q = scores.softmax(-1)

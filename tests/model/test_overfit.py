@@ -24,7 +24,7 @@ def test_tiny_model_reproduces_an_overfitted_rig(joint_pointer):
     skin[:, :, :k] = rig["skin"]
     batch = dict(points=rig["points"].expand(batch_size, -1, -1),
                  normals=rig["normals"].expand(batch_size, -1, -1), joints=joints,
-                 parents=parents, num_joints=torch.full((batch_size,), k), skin=skin)
+                 parents=parents, num_joints=torch.full((batch_size,), k), skin_targets=skin)
 
     optimizer = torch.optim.AdamW(model.parameters(), lr=3e-3, weight_decay=0.0)
     schedule = torch.optim.lr_scheduler.OneCycleLR(optimizer, max_lr=3e-3, total_steps=steps,
@@ -45,6 +45,6 @@ def test_tiny_model_reproduces_an_overfitted_rig(joint_pointer):
         assert skeleton.parents.tolist() == rig["parents"].tolist()
         assert (skeleton.joints - rig["joints"]).norm(dim=-1).max() < 0.02
 
-    (weights,) = model.skinning(points[:1], normals[:1], skeletons[:1])
+    (weights,) = model.skin_weights(points[:1], normals[:1], skeletons[:1])
     agree = (weights.argmax(-1) == rig["skin"].argmax(-1)).float().mean()
     assert agree > 0.9

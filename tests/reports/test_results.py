@@ -24,7 +24,7 @@ def report(tmp_path_factory):
     with a tiny network of random weights that stops by 8 joints (5 sampling steps)."""
     import torch
 
-    from rig_lightning.export import save_model
+    from rig_lightning.model_files import save_model
     from rig_lightning.model import RigAnything
 
     folder = tmp_path_factory.mktemp("report")

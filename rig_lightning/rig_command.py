@@ -28,163 +28,23 @@ import importlib.util
 import json
 import sys
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict
 from pathlib import Path
 from typing import Literal
 
-import numpy as np
 import torch
 
-from rig_lightning.data.sampling import face_areas_normals, sample_surface
-from rig_lightning.export import ModelError, generation_of, load_model, resolve_model_path
+from rig_lightning.inference import RigOptions, generate_skeleton, skin_mesh, write_outputs
 from rig_lightning.io import blender
 from rig_lightning.io.gltf import unique_names
-from rig_lightning.io.gltf_writer import top_influences, write_gltf
 from rig_lightning.io.mesh import RigFileError, load_mesh
-from rig_lightning.io.rignet import write_rig_info
-from rig_lightning.model import RigAnything, Skeleton
+from rig_lightning.model import RigAnything
+from rig_lightning.model_files import ModelError, generation_of, load_model, resolve_model_path
 from rig_lightning.rig import Frame, Rig, RigError
-from rig_lightning.viz import figure_to_png, skeleton_figure
 
 MESH_SUFFIXES = (".obj", ".glb", ".gltf", ".ply", ".stl", ".off")
-SKIN_CHUNK = 32768  # vertices per skinning call: bounds the (Q, d) query features in memory
-INFLUENCES = 4  # weights kept per vertex (glTF's JOINTS_0/WEIGHTS_0)
-NEIGHBOURS = 4  # surface samples blended per vertex with --skin_points
-PREVIEW_VERTICES = 4000  # vertices drawn in the preview (evenly strided)
 SUMMARY_FILE = "summary.json"
 FORMATS = {"glb": ("glb",), "fbx": ("fbx",), "all": ("glb", "fbx")}  # --format -> rigged files written
-
-
-@dataclass
-class RigOptions:
-    """How skeletons are generated (see `rig` for the meaning of each field)."""
-
-    samples: int = 4
-    seed: int = 0
-    temperature: float = 1.0
-    pointer_temperature: float | None = None  # None: `temperature`
-    max_joints: int = 64
-    min_joints: int = 0
-    points: int | None = None  # None: the model's config.num_points
-    skin_points: int = 2048  # 0: every vertex through the network; else see `skin_mesh`
-
-
-# ---------------------------------------------------------------------------------------------
-# The steps
-
-
-def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """Unit vertex normals (V, 3) float32: the area-weighted mean of the normals of the faces
-    around each vertex; zero for vertices that no face with an area uses."""
-    faces = np.asarray(faces, np.int64)
-    areas, normals = face_areas_normals(vertices, faces)
-    weighted = np.repeat(normals * areas[:, None], 3, axis=0)  # one row per face corner
-    corners = faces.reshape(-1)
-    summed = np.stack(
-        [np.bincount(corners, weights=weighted[:, d], minlength=len(vertices)) for d in range(3)], axis=1
-    )
-    length = np.linalg.norm(summed, axis=1, keepdims=True)
-    return np.divide(summed, length, out=np.zeros_like(summed), where=length > 0).astype(np.float32)
-
-
-def generate_skeleton(model: RigAnything, vertices: np.ndarray, faces: np.ndarray,
-                      options: RigOptions) -> tuple[Skeleton, np.ndarray, np.ndarray]:
-    """Sample the surface of a mesh (model input frame) and generate the best of
-    `options.samples` skeletons. Returns the skeleton, the points and their normals (L, 3)."""
-    num_points = options.points or model.config.num_points
-    points, normals, _ = sample_surface(vertices, faces, None, num_points, np.random.default_rng(options.seed))
-    generator = torch.Generator().manual_seed(options.seed)
-    (skeleton,) = model.generate(
-        torch.from_numpy(points)[None], torch.from_numpy(normals)[None],
-        max_joints=options.max_joints, min_joints=options.min_joints, temperature=options.temperature,
-        pointer_temperature=options.pointer_temperature, num_samples=options.samples, generator=generator,
-    )
-    return skeleton, points, normals
-
-
-def keep_largest(weights: np.ndarray, count: int | None = INFLUENCES) -> np.ndarray:
-    """Weights (V, K) with only the `count` largest of each row kept, renormalised to sum 1, the
-    others zero (float32); None keeps them all."""
-    if count is None or count >= weights.shape[1]:
-        return np.asarray(weights, np.float32)
-    ids, values = top_influences(weights, count)
-    kept = np.zeros(weights.shape, np.float32)
-    np.put_along_axis(kept, ids, values, axis=1)
-    return kept
-
-
-def skin_vertices(model: RigAnything, points: np.ndarray | torch.Tensor, normals: np.ndarray | torch.Tensor,
-                  skeleton: Skeleton, vertices: np.ndarray | torch.Tensor, vertex_normal: np.ndarray | torch.Tensor,
-                  influences: int | None = INFLUENCES, chunk: int = SKIN_CHUNK) -> np.ndarray:
-    """Skin weights (V, K) float32 of every vertex over the skeleton's joints (model input frame):
-    (L, 3) points and normals, (V, 3) vertices and vertex normals, each vertex a query of the
-    network. `influences`: see `keep_largest`. Vertices go through the network `chunk` at a time."""
-    as_tensor = torch.as_tensor
-    cloud, cloud_normals = as_tensor(points)[None], as_tensor(normals)[None]
-    vertices, vertex_normal = as_tensor(vertices), as_tensor(vertex_normal)
-    weights = np.zeros((len(vertices), len(skeleton.joints)), np.float32)
-    for start in range(0, len(vertices), chunk):
-        part = slice(start, start + chunk)
-        (dense,) = model.skinning(cloud, cloud_normals, [skeleton], query=[vertices[part]],
-                                  query_normals=[vertex_normal[part]])  # (Q, K)
-        weights[part] = keep_largest(dense.numpy(), influences)
-    return weights
-
-
-def blend_nearest(anchors: np.ndarray, anchor_weights: np.ndarray, vertices: np.ndarray,
-                  chunk: int = SKIN_CHUNK) -> np.ndarray:
-    """Weights (V, K) of vertices from weights (M, K) known at anchor points (M, 3): the
-    inverse-distance blend of the `NEIGHBOURS` nearest anchors (a vertex on an anchor takes
-    that anchor's weights), then the `INFLUENCES` largest kept."""
-    from scipy.spatial import cKDTree
-
-    tree = cKDTree(anchors)
-    weights = np.zeros((len(vertices), anchor_weights.shape[1]), np.float32)
-    for start in range(0, len(vertices), chunk):
-        part = slice(start, start + chunk)
-        distance, index = tree.query(vertices[part], k=min(NEIGHBOURS, len(anchors)))  # (Q, n)
-        distance, index = distance.reshape(len(index), -1), index.reshape(len(index), -1)
-        inverse = 1.0 / np.maximum(distance, 1e-12)
-        blend = inverse / inverse.sum(1, keepdims=True)
-        weights[part] = keep_largest(np.einsum("qn,qnk->qk", blend, anchor_weights[index]))
-    return weights
-
-
-def skin_mesh(model: RigAnything, points: np.ndarray, normals: np.ndarray, skeleton: Skeleton,
-              vertices: np.ndarray, faces: np.ndarray, options: RigOptions) -> tuple[np.ndarray, np.ndarray]:
-    """Top-`INFLUENCES` skin weights (V, K) and vertex normals (V, 3) of a mesh (model input frame).
-
-    Every vertex is a query of the network, unless `options.skin_points` is set and the mesh has
-    more vertices: then that many area-weighted surface samples are (the network's own input
-    kind), and each vertex blends the weights of its nearest samples (`blend_nearest`)."""
-    normal = vertex_normals(vertices, faces)  # a uniform scale and a shift leave normals unchanged
-    if not options.skin_points or len(vertices) <= options.skin_points:
-        return skin_vertices(model, points, normals, skeleton, vertices, normal), normal
-    rng = np.random.default_rng(options.seed + 1)  # not the generation samples' draws
-    anchors, anchor_normals, _ = sample_surface(vertices, faces, None, options.skin_points, rng)
-    anchor_weights = skin_vertices(model, points, normals, skeleton, anchors, anchor_normals, influences=None)
-    return blend_nearest(anchors, anchor_weights, vertices), normal
-
-
-def write_outputs(out: Path, name: str, vertices: np.ndarray, faces: np.ndarray, rig: Rig,
-                  normals: np.ndarray, formats: tuple[str, ...] = ("glb",),
-                  fbx_preset: str = "blender") -> dict[str, str]:
-    """Write `<name>.glb` and/or `<name>.fbx` (`formats`), `<name>_rig.txt` and `<name>.png` into
-    `out`; returns their paths."""
-    paths = {kind: out / f"{name}.{kind}" for kind in formats}
-    paths |= {"rig_txt": out / f"{name}_rig.txt", "png": out / f"{name}.png"}
-    glb = out / f"{name}.glb"  # the FBX is made from it
-    write_gltf(glb, vertices, faces, rig, normals=normals)
-    if "fbx" in formats:
-        blender.write_fbx(glb, paths["fbx"], fbx_preset)
-        if "glb" not in formats:
-            glb.unlink()
-    write_rig_info(paths["rig_txt"], rig)
-    shown = vertices[:: max(1, len(vertices) // PREVIEW_VERTICES)]
-    figure = skeleton_figure([shown], [{"predicted": (rig.joints, rig.parents)}],
-                             titles=[f"{name}: {rig.num_joints} joints"])
-    figure_to_png(figure, paths["png"])
-    return {kind: str(path) for kind, path in paths.items()}
 
 
 def rig_file(model: RigAnything, path: Path, out: Path, name: str, options: RigOptions,

@@ -10,16 +10,16 @@ import trimesh
 
 from rig_lightning.__main__ import main
 from rig_lightning.data import sample_surface
-from rig_lightning.export import load_model
+from rig_lightning.model_files import load_model
 from rig_lightning.io.gltf import read_gltf
 from rig_lightning.io.gltf_writer import write_gltf
 from rig_lightning.io.mesh import load_mesh
 from rig_lightning.io.rignet import read_rignet
 from rig_lightning.model import Skeleton
 from rig_lightning.rig import Frame, Rig
-from rig_lightning.rigging import (
-    SKIN_CHUNK, RigOptions, blend_nearest, find_inputs, generate_skeleton, output_names, skin_mesh,
-    skin_vertices, vertex_normals,
+from rig_lightning.rig_command import find_inputs, output_names
+from rig_lightning.inference import (
+    SKIN_CHUNK, RigOptions, blend_nearest, generate_skeleton, skin_mesh, skin_vertices, vertex_normals,
 )
 
 
@@ -51,7 +51,7 @@ def test_the_glb_holds_the_predicted_rig_and_the_input_mesh(tiny_model_dir, tmp_
     unit = frame.to_unit(vertices)
     with torch.inference_mode():
         skeleton, points, normals = generate_skeleton(model, unit, faces, RigOptions(samples=2, seed=7, max_joints=4, min_joints=4))
-        (dense,) = model.skinning(torch.from_numpy(points)[None], torch.from_numpy(normals)[None], [skeleton],
+        (dense,) = model.skin_weights(torch.from_numpy(points)[None], torch.from_numpy(normals)[None], [skeleton],
                                   query=[torch.from_numpy(unit)],
                                   query_normals=[torch.from_numpy(vertex_normals(unit, faces))])
     joints = frame.from_unit(skeleton.joints.numpy())
@@ -98,7 +98,7 @@ def test_skin_vertices_keeps_the_four_largest_weights_in_chunks(tiny_model_dir):
     vertex_normal = torch.nn.functional.normalize(torch.randn(50, 3, generator=g), dim=-1)
     skeleton = Skeleton(torch.rand(7, 3, generator=g) - 0.5, torch.tensor([-1, 0, 0, 1, 1, 2, 5]))
     with torch.inference_mode():
-        (dense,) = model.skinning(points[None], normals[None], [skeleton], query=[vertices],
+        (dense,) = model.skin_weights(points[None], normals[None], [skeleton], query=[vertices],
                                   query_normals=[vertex_normal])
         kept = skin_vertices(model, points, normals, skeleton, vertices, vertex_normal, chunk=7)
         full = skin_vertices(model, points, normals, skeleton, vertices, vertex_normal, influences=None, chunk=16)
