@@ -4,17 +4,10 @@ For each input mesh:
 
 1. load it (`io.mesh.load_mesh`: any trimesh-readable file; a rigged GLB's skin is ignored) and
    move it to the model input frame (`rig.Frame`: bounding box centred, longest side 1);
-2. sample `points` surface points with face normals (area-weighted, `data.sample_surface`) and
-   generate `samples` candidate skeletons; keep the one with the highest score, the mean
-   log-probability the model gives its choices (each joint's parent and the stop, and with a
-   joint pointer the point each joint comes from), so the most self-consistent skeleton wins,
-   whatever its joint count;
-3. predict skin weights for every mesh vertex: a mesh of at most `skin_points` (2048) vertices
-   has each vertex as a query of the network (with its vertex normal); a larger one is queried
-   at `skin_points` surface samples and every vertex blends its nearest samples, so the time no
-   longer grows with the vertex count (`skin_points` 0: every vertex a query, in chunks of
-   `SKIN_CHUNK` so memory stays bounded for meshes of millions of faces). Each vertex keeps its
-   4 largest weights, renormalised (what glTF's JOINTS_0/WEIGHTS_0 hold);
+2. generate the best of `samples` skeletons from `points` surface samples
+   (`inference.generate_skeleton`, with the model's generation settings unless told otherwise);
+3. predict each vertex's 4 largest skin weights (`inference.skin_mesh`; `skin_points` bounds the
+   network's queries of a large mesh);
 4. write `<name>.glb` (the input mesh in its own units and placement, with an armature and skin)
    and/or `<name>.fbx` (that GLB through Blender, `io.blender.write_fbx`; `format`),
    `<name>_rig.txt` (RigNet rig_info, vertex ids in the input's vertex order) and `<name>.png`
