@@ -36,8 +36,8 @@ import trimesh
 from harness import load_average, machine
 
 from data_tools.synth.generate import generate_asset
-from rig_lightning.model_files import generation_of, load_model, resolve_model_path
 from rig_lightning.inference import RigOptions
+from rig_lightning.model_files import generation_of, load_model, resolve_model_path
 from rig_lightning.rig_command import rig_file
 
 STAGES = ("load", "generate", "skin", "write")
@@ -61,8 +61,9 @@ def python_runs(model, mesh: Path, folder: Path, options: RigOptions, repeats: i
         return [rig_file(model, mesh, folder, "mesh", options) for _ in range(repeats)]
 
 
-def cli_seconds(mesh: Path, folder: Path, model: Path, options: RigOptions, repeats: int) -> float:
-    """Best wall seconds of `rig-lightning rig` on `mesh` as a child process, after one warm-up."""
+def cli_seconds(mesh: Path, folder: Path, model: Path, options: RigOptions, repeats: int) -> float | str:
+    """Best wall seconds of `rig-lightning rig` on `mesh` as a child process, after one warm-up;
+    the command's last line on stderr when it fails."""
     command = [sys.executable, "-m", "rig_lightning", "rig", str(mesh), "--out", str(folder / "cli"),
                "--model", str(model), f"--skin_points={options.skin_points}",
                f"--max_joints={options.max_joints}", f"--min_joints={options.min_joints}"]
@@ -70,7 +71,9 @@ def cli_seconds(mesh: Path, folder: Path, model: Path, options: RigOptions, repe
     best = float("inf")
     for run in range(repeats + 1):
         start = time.perf_counter()
-        subprocess.run(command, check=True, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        done = subprocess.run(command, env=env, capture_output=True, text=True, check=False)
+        if done.returncode:
+            return (done.stderr.strip().splitlines() or [f"exit code {done.returncode}"])[-1]
         if run:  # the first run warms the file cache
             best = min(best, time.perf_counter() - start)
     return best
@@ -117,10 +120,12 @@ def main() -> None:
     print(f"| {'row':<50} | {'seconds':>8} | {'/ target':>8} |")
     print(f"|{'-' * 52}|{'-' * 10}|{'-' * 10}|")
     rows = [("Python: rig_command.rig_file (model loaded once)", total)]
-    if cli is not None:
+    if isinstance(cli, float):
         rows.append(("CLI: rig-lightning rig, end to end (a new process)", cli))
     for name, seconds in rows:
         print(f"| {name:<50} | {seconds:8.3f} | {seconds / TARGET_SECONDS:8.2f} |")
+    if isinstance(cli, str):
+        print(f"CLI: rig-lightning rig failed: {cli}")
     verdict = "met" if total <= TARGET_SECONDS else "MISSED"
     print(f"target: the Python path under {TARGET_SECONDS:.0f} s: {verdict}")
     print(f"peak resident memory of this process: {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MiB")

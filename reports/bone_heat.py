@@ -9,7 +9,10 @@ length (a leaf joint's column moves what lies beyond it; Blender's own leaf bone
 their joint alike). It parents the mesh with `parent_set(type="ARMATURE_AUTO")` and sums each
 vertex's weights of a joint's bones into that joint's column.
 
-Rows are normalised to sum 1, as the Armature modifier divides by a vertex's total weight when it
+Coincident vertices are welded first (game assets split their vertices along UV seams, and bone
+heat treats each piece as an island of its own, often leaving it unweighted), as an artist merges
+by distance before parenting; every vertex then takes its welded vertex's weights. Rows are
+normalised to sum 1, as the Armature modifier divides by a vertex's total weight when it
 deforms. Bone heat leaves a vertex unweighted where no bone's heat reaches it (typically a
 separate piece no bone lies in): such a row stays all zero, so it is scored as the whole GT weight
 missed (L1 1 for that vertex), and the count of such vertices is returned with the weights.
@@ -31,6 +34,18 @@ import numpy as np
 LEAF_FRACTION = 0.5  # a leaf bone's length, as a fraction of its parent bone's
 MIN_BONE = 1e-3  # Blender deletes zero-length bones: shorter ones are lengthened to this (metric frame)
 CHILD_TIMEOUT = 3600.0  # seconds for one batch of meshes
+WELD_DECIMALS = 6  # vertices equal to 1e-6 (metric frame) are one vertex for Blender
+
+
+def weld(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Coincident vertices merged: (welded vertices (W, 3), their faces without the ones that
+    collapsed, and for each input vertex its welded vertex's index (V,))."""
+    welded, inverse = np.unique(np.round(np.asarray(vertices, np.float64), WELD_DECIMALS), axis=0,
+                                return_inverse=True)
+    inverse = inverse.reshape(-1)
+    corners = inverse[np.asarray(faces, np.int64)]
+    kept = (corners[:, 0] != corners[:, 1]) & (corners[:, 1] != corners[:, 2]) & (corners[:, 0] != corners[:, 2])
+    return welded, corners[kept], inverse
 
 
 def bone_segments(joints: np.ndarray, parents: np.ndarray) -> list[tuple[int, np.ndarray, np.ndarray]]:
@@ -68,9 +83,11 @@ def bone_heat_weights(meshes: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.
 
     with tempfile.TemporaryDirectory(prefix="bone_heat_") as folder:
         source, target = Path(folder) / "meshes.npz", Path(folder) / "weights.npz"
-        arrays = {}
+        arrays, inverses = {}, []
         for i, (vertices, faces, joints, parents) in enumerate(meshes):
-            arrays |= {f"vertices_{i}": np.asarray(vertices, np.float64), f"faces_{i}": np.asarray(faces, np.int64),
+            welded, welded_faces, inverse = weld(vertices, faces)
+            inverses.append(inverse)
+            arrays |= {f"vertices_{i}": welded, f"faces_{i}": welded_faces,
                        f"joints_{i}": np.asarray(joints, np.float64), f"parents_{i}": np.asarray(parents, np.int64)}
         np.savez(source, count=len(meshes), **arrays)
         try:
@@ -83,7 +100,7 @@ def bone_heat_weights(meshes: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.
             if f"error_{i}" in done:
                 results.append(f"bone heat: {done[f'error_{i}']}")
                 continue
-            weights = done[f"weights_{i}"]
+            weights = done[f"weights_{i}"][inverses[i]]
             total = weights.sum(1, keepdims=True)
             normalised = np.divide(weights, total, out=np.zeros_like(weights), where=total > 0)
             results.append((normalised.astype(np.float32), int((total[:, 0] <= 0).sum())))

@@ -47,8 +47,8 @@ from results_markdown import results_markdown
 from rig_lightning import load_model, rig_mesh
 from rig_lightning.data import DataError, resolve_datasets
 from rig_lightning.evaluate import evaluate
-from rig_lightning.model_files import generation_of, resolve_model_path
 from rig_lightning.io.shards import decode_sample
+from rig_lightning.model_files import generation_of, resolve_model_path
 from rig_lightning.viz import figure_to_png, skeleton_figure
 
 ROOT = Path(__file__).resolve().parent.parent

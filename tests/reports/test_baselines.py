@@ -62,6 +62,16 @@ def test_a_leaf_bone_extends_past_its_joint_along_its_parents_bone():
     assert only[0] == 0 and np.linalg.norm(only[2] - only[1]) > 0  # a lone root still gets a bone
 
 
+def test_weld_merges_coincident_vertices_and_drops_the_faces_that_collapse():
+    vertices = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 0, 0], [1, 1, 0], [0, 0, 1e-9]])
+    faces = np.array([[0, 1, 2], [3, 4, 2], [0, 5, 1]])  # the last collapses: 5 is 0
+    welded, welded_faces, inverse = bone_heat.weld(vertices, faces)
+    assert len(welded) == 4
+    np.testing.assert_array_equal(welded[inverse], np.round(vertices, 6))
+    assert inverse[1] == inverse[3] and inverse[0] == inverse[5]
+    assert len(welded_faces) == 2 and (welded_faces[0] == inverse[[0, 1, 2]]).all()
+
+
 def test_pooled_rows_weight_each_category_by_the_shapes_each_metric_averages():
     rows = [{"iou": 0.5, "connectivity_accuracy": 1.0, "skin_avg_l1": 0.2, "num_shapes": 2.0, "num_invalid": 0.0},
             {"iou": 1.0, "connectivity_accuracy": 0.0, "skin_avg_l1": None, "num_shapes": 3.0, "num_invalid": 2.0}]
