@@ -130,8 +130,8 @@ def test_skin_points_bounds_the_queries_of_a_large_mesh(tiny_model_dir):
                         torch.tensor([-1, 0, 0, 0, 0]))
     points, normals, _ = sample_surface(vertices, faces, None, 64, np.random.default_rng(0))
     queries = []
-    original = model.skinning
-    model.skinning = lambda *a, query, **k: queries.append(len(query[0])) or original(*a, query=query, **k)
+    original = model.skin_weights
+    model.skin_weights = lambda *a, query, **k: queries.append(len(query[0])) or original(*a, query=query, **k)
     with torch.inference_mode():
         exact, _ = skin_mesh(model, points, normals, skeleton, vertices, faces, RigOptions(skin_points=1000))
         assert queries == [642]  # no more vertices than skin_points: every vertex is a query
