@@ -27,10 +27,16 @@ def commands(path: Path) -> list[list[str]]:
     found = []
     for block in re.findall(r"```bash\n(.*?)```", path.read_text(), flags=re.DOTALL):
         for line in block.replace("\\\n", " ").splitlines():
-            for command in re.split(r"&&|\|\||;", line):  # `a && (b || c)`: a, b and c
-                words = shlex.split(command.strip(" ()"), comments=True)
-                if words:
+            lexer = shlex.shlex(line, posix=True, punctuation_chars=";&|()")  # quotes keep their `;`
+            lexer.whitespace_split, words = True, []
+            for token in lexer:  # `a && (b || c)`: a, b and c
+                if token.strip(";&|()"):
+                    words.append(token)
+                elif words:
                     found.append(words)
+                    words = []
+            if words:
+                found.append(words)
     return found
 
 

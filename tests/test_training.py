@@ -7,11 +7,12 @@ from dataclasses import replace
 
 import lightning as L
 import pytest
+import numpy as np
 import torch
 
 from rig_lightning.cli import cli_main
 from rig_lightning.model import PRESETS
-from rig_lightning.training import NETWORK_INPUTS, RigLightningModule, adamw, warmup_cosine
+from rig_lightning.training import NETWORK_INPUTS, RigLightningModule, adamw, batch_seed, warmup_cosine
 from tests.model.model_helpers import random_batch
 
 
@@ -170,22 +171,24 @@ def test_predict_rigs_every_test_sample_once(fitted, tiny_fit_args, synthetic_sh
     import json
 
     _, run = fitted
-    cli = cli_main(["predict", *tiny_fit_args(tmp_path, 1), "--ckpt_path", str(run / "checkpoints" / "last.ckpt")])
+    cli = cli_main(["predict", *tiny_fit_args(tmp_path, 1), "--ckpt_path", str(run / "checkpoints" / "last.ckpt"),
+                    "--return_predictions=true"])
     predictions = [item for batch in cli.trainer.predict_loop.predictions for item in batch]
     index = json.loads((synthetic_shards / "index.json").read_text())
     assert len(predictions) == index["splits"]["test"]["num_samples"]
     assert len({p["key"] for p in predictions}) == len(predictions)
     for p in predictions:
-        k = len(p["joints"])
-        assert p["parents"][0] == -1 and torch.all(p["parents"][1:] < torch.arange(1, k))
-        assert p["weights"].shape == (cli.datamodule.eval_config.num_points, k)
-        torch.testing.assert_close(p["weights"].sum(-1), torch.ones(len(p["weights"])))
+        k, weights = len(p["joints"]), np.asarray(p["weights"])
+        assert p["parents"][0] == -1 and (np.asarray(p["parents"])[1:] < np.arange(1, k)).all()
+        assert weights.shape == (len(p["vertices"]), k)  # every mesh vertex
+        np.testing.assert_allclose(weights.sum(-1), 1.0, atol=1e-5)
 
 
 def test_loss_weights_scale_their_terms_and_reject_unknown_names():
     network = replace(PRESETS["tiny"], joint_pointer=True)  # all four terms
     module = RigLightningModule(network, loss_weights={"skinning": 0.0, "connect": 2.0})
     batch = random_batch(network.num_points, network.max_joints, [3, 5])
+    batch["skin"] = batch.pop("skin_targets")  # the data pipeline's key
     torch.manual_seed(0)  # the same diffusion noise for both evaluations
     terms = module.network(*(batch[key] for key in NETWORK_INPUTS))
     torch.manual_seed(0)
@@ -205,16 +208,18 @@ def test_predict_samples_with_the_module_temperatures():
     module = RigLightningModule(network, temperature=1.0, pointer_temperature=0.0).eval()
     batch = random_batch(network.num_points, network.max_joints, [3, 5])
     batch["__key__"] = ["a", "b"]
+    batch["mesh_vertices"] = [torch.eye(3).double(), torch.eye(3).double()]  # one triangle per shape
+    batch["mesh_faces"] = [torch.tensor([[0, 1, 2]]), torch.tensor([[0, 1, 2]])]
 
     def generated(pointer_temperature):
-        torch.manual_seed(0)  # predict draws from the global generator
+        generator = torch.Generator().manual_seed(batch_seed(batch["__key__"]))  # as predict seeds it
         skeletons = module.network.generate(batch["points"], batch["normals"], max_joints=network.max_joints,
-                                            temperature=1.0, pointer_temperature=pointer_temperature)
+                                            temperature=1.0, pointer_temperature=pointer_temperature,
+                                            generator=generator)
         return [s.joints for s in skeletons]
 
-    torch.manual_seed(0)
     with torch.no_grad():
-        predicted = [p["joints"] for p in module.predict_step(batch, 0)]
+        predicted = [torch.from_numpy(p["joints"]) for p in module.predict_step(batch, 0)]
     for mine, theirs in zip(predicted, generated(0.0)):
         torch.testing.assert_close(mine, theirs)
     warm_pointer = generated(None)
