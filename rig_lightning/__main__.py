@@ -1,9 +1,9 @@
 """`rig-lightning`: one console script with subcommands.
 
 - `fit`, `validate`, `test`, `predict`: LightningCLI (`rig_lightning.cli`);
-- `export`, `rig`, `evaluate`: typed functions (`export.export`, `rig_command.rig`,
-  `evaluate.evaluate`) read by jsonargparse, as LightningCLI reads its classes: a parameter
-  `max_joints: int = 64` is `--max_joints N`, the help text comes from the docstring's `Args:`
+- `export`, `rig`, `evaluate`, `addon`: typed functions (`export.export`, `rig_command.rig`,
+  `evaluate.evaluate`, `blender_addon.build.addon`) read by jsonargparse, as LightningCLI reads
+  its classes: a parameter `max_joints: int = 64` is `--max_joints N`, the help text comes from the docstring's `Args:`
   section, `--help` prints each default, and `--config file.yaml` sets any of them (the command
   line wins). `rig`'s `inputs` are positional; a `bool` is a flag pair (`--overwrite`,
   `--no_overwrite`).
@@ -26,11 +26,13 @@ COMMANDS = {  # subcommand -> one line of `rig-lightning --help`
     "export": "a training checkpoint -> a plain model folder",
     "rig": "meshes in, rigged GLB/FBX, RigNet txt and previews out",
     "evaluate": "the rigging metrics of a model on a set of shards",
+    "addon": "the Blender add-on's installable zip (docs/blender_addon.md)",
 }
 TYPED = {  # the subcommands that are typed functions: (module, function)
     "export": ("rig_lightning.export", "export"),
     "rig": ("rig_lightning.rig_command", "rig"),
     "evaluate": ("rig_lightning.evaluate", "evaluate"),
+    "addon": ("rig_lightning.blender_addon.build", "addon"),
 }
 POSITIONAL = {"rig": "inputs"}  # the parameter typed without a flag, where there is one
 USAGE_ERROR = 2

@@ -29,7 +29,7 @@ def module_imports(source: str) -> set[str]:
 
 def test_the_build_command_writes_an_installable_zip(tmp_path):
     out = tmp_path / "dist" / "addon.zip"
-    command = [sys.executable, "-m", "rig_lightning.blender_addon.build"]
+    command = [sys.executable, "-m", "rig_lightning", "addon", "--out"]
     done = subprocess.run([*command, str(out)], capture_output=True, text=True, check=True)
     assert done.stdout.strip() == str(out)
     with zipfile.ZipFile(out) as archive:

@@ -47,7 +47,7 @@ def test_the_command_line_follows_the_signature(tmp_path):
 def test_the_overview_lists_every_subcommand_on_one_line(capsys):
     assert entry.main(["--help"]) == 0
     lines = capsys.readouterr().out.splitlines()
-    for name in ("fit", "validate", "test", "predict", "export", "rig", "evaluate"):
+    for name in ("fit", "validate", "test", "predict", "export", "rig", "evaluate", "addon"):
         [line] = [line for line in lines if line.split()[:1] == [name]]
         assert len(line.split()) > 2, line  # the name and what it does
 

@@ -1,13 +1,12 @@
 """Write the installable zip of the Blender add-on (docs/blender_addon.md):
 
-    python -m rig_lightning.blender_addon.build rig_lightning_addon.zip
+    rig-lightning addon --out rig_lightning_addon.zip
 
 The zip holds one folder, `rig_lightning_addon/` (the module name Blender registers): `addon.py`
 as its `__init__.py` and `job.py`. Entries carry a fixed date, so the same sources give the same zip.
 """
 from __future__ import annotations
 
-import argparse
 import sys
 import zipfile
 from pathlib import Path
@@ -46,14 +45,3 @@ def addon(out: Path) -> int:
         print(error, file=sys.stderr)
         return 2
     return 0
-
-
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m rig_lightning.blender_addon.build",
-                                     description="Write the installable zip of the rig_lightning Blender add-on.")
-    parser.add_argument("out", type=Path, help="the zip file to write, e.g. rig_lightning_addon.zip")
-    return addon(parser.parse_args(argv).out)
-
-
-if __name__ == "__main__":
-    sys.exit(main())
