@@ -9,6 +9,7 @@ folder. Prints per-stage costs (what the cache saves: decode and surface), the r
 ratio of the uncached stream to training (target: >= 10); the figures for this machine are in
 docs/data_pipeline.md.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -61,12 +62,16 @@ def stage_costs(urls: list[str], config: ExampleConfig, repeats: int = 3) -> Non
     collate(examples, config.max_joints)
     costs["collate"] = (time.perf_counter() - start) / len(examples) * 1e3
     sizes = [(len(a.vertices), a.rig.num_joints) for a in assets]
-    print(f"{len(raw)} assets, vertices {min(s[0] for s in sizes)}-{max(s[0] for s in sizes)}, "
-          f"joints {min(s[1] for s in sizes)}-{max(s[1] for s in sizes)}")
+    print(
+        f"{len(raw)} assets, vertices {min(s[0] for s in sizes)}-{max(s[0] for s in sizes)}, "
+        f"joints {min(s[1] for s in sizes)}-{max(s[1] for s in sizes)}"
+    )
     print("per sample: " + ", ".join(f"{name} {ms:.2f} ms" for name, ms in costs.items()))
     kept = np.mean([asset_bytes(asset, surface) for asset, surface in zip(assets, surfaces)])
-    print(f"a cached asset: {kept / 2**20:.2f} MB on average, {kept * len(raw) / 2**20:.0f} MB for all {len(raw)} "
-          f"(decode + surface saved per hit: {costs['decode'] + costs['surface']:.2f} ms)")
+    print(
+        f"a cached asset: {kept / 2**20:.2f} MB on average, {kept * len(raw) / 2**20:.0f} MB for all {len(raw)} "
+        f"(decode + surface saved per hit: {costs['decode'] + costs['surface']:.2f} ms)"
+    )
 
 
 def stream_rates(urls: list[str], config: ExampleConfig, batch_size: int, batches: int, cached: bool = False):
@@ -74,8 +79,15 @@ def stream_rates(urls: list[str], config: ExampleConfig, batch_size: int, batche
     this process, i.e. what one DataLoader worker delivers; one value per call of the generator
     it returns. The first batch (filling the shuffle buffer) is not timed; with `cached`, the
     stream first reads until its cache holds every asset (the state of a long run)."""
-    stream = TrainStream([urls], config, batch_size, seed=0, batches_per_epoch=10**9, shuffle_buffer=64,
-                         cache_bytes=2**40 if cached else 0)
+    stream = TrainStream(
+        [urls],
+        config,
+        batch_size,
+        seed=0,
+        batches_per_epoch=10**9,
+        shuffle_buffer=64,
+        cache_bytes=2**40 if cached else 0,
+    )
     iterator = iter(stream)
     next(iterator)
     assets = sum(1 for url in urls for _ in tarfile_samples([{"url": url}])) if cached else 0
@@ -119,8 +131,10 @@ def main() -> None:
     args = parser.parse_args()
     preset = RigAnything.from_preset("small").config
     augmented = ExampleConfig(preset.num_points, preset.max_joints, "random", 1.0, 45.0)
-    print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
-          f"torch {torch.__version__}, {torch.get_num_threads()} threads")
+    print(
+        f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+        f"torch {torch.__version__}, {torch.get_num_threads()} threads"
+    )
     with tempfile.TemporaryDirectory() as scratch:
         urls = resolve_urls(str(dataset_dir(args, Path(scratch))), "train")
         stage_costs(urls, augmented)
@@ -137,14 +151,20 @@ def main() -> None:
         for _ in range(args.rounds):
             for name, meter in meters.items():
                 rates[name].append(next(meter))
-    posed, cached, rest_rate, consumed = (float(np.median(rates[name]))
-                                          for name in ("posed", "posed, cached", "rest", "train"))
-    print(f"pipeline, one worker, L={preset.num_points}, J={preset.max_joints}: {posed:.0f} samples/s with "
-          f"pose augmentation on every sample ({rest_rate:.0f} samples/s without); with every asset "
-          f"in its cache {cached:.0f} samples/s ({cached / posed:.1f}x)")
+    posed, cached, rest_rate, consumed = (
+        float(np.median(rates[name])) for name in ("posed", "posed, cached", "rest", "train")
+    )
+    print(
+        f"pipeline, one worker, L={preset.num_points}, J={preset.max_joints}: {posed:.0f} samples/s with "
+        f"pose augmentation on every sample ({rest_rate:.0f} samples/s without); with every asset "
+        f"in its cache {cached:.0f} samples/s ({cached / posed:.1f}x)"
+    )
     print(f"training step of the small model, batch {args.batch_size}: {consumed:.1f} samples/s")
-    print(f"ratio (one worker / training): {posed / consumed:.1f}x (target >= 10x); with the cache "
-          f"{cached / consumed:.1f}x")
+    print(
+        f"ratio (one worker / training): {posed / consumed:.1f}x (target >= 10x); with the cache "
+        f"{cached / consumed:.1f}x"
+    )
+
 
 if __name__ == "__main__":
     main()

@@ -50,8 +50,7 @@ def main() -> None:
 
     def generate(k: int, cache: bool):
         gen = torch.Generator().manual_seed(0)
-        return model.generate(points, normals, max_joints=k, min_joints=k, generator=gen,
-                              use_kv_cache=cache)
+        return model.generate(points, normals, max_joints=k, min_joints=k, generator=gen, use_kv_cache=cache)
 
     context = torch.randn(1, model.config.width)
 
@@ -84,30 +83,40 @@ def main() -> None:
     t_uncached = per_joint_uncached * args.joints
 
     print(f"machine: {machine()}")
-    print(f"preset {args.preset}: {n_params / 1e6:.1f} M parameters, {args.points} points, "
-          f"{args.joints} joints forced, batch 1, fp32, best of {args.repeats} rounds")
+    print(
+        f"preset {args.preset}: {n_params / 1e6:.1f} M parameters, {args.points} points, "
+        f"{args.joints} joints forced, batch 1, fp32, best of {args.repeats} rounds"
+    )
     print(f"| {'what':<46} | {'seconds':>8} | {'ms / joint':>10} |")
     print(f"|{'-' * 48}|{'-' * 10}|{'-' * 12}|")
     rows = [
         ("shape prefill", t_prefill, None),
         (f"cached generation, {args.joints} joints (incl. prefill)", t_cached, per_joint_cached),
         (f"  of which transformer decode ({args.joints} tokens)", t_decode, t_decode / args.joints),
-        (f"  of which joint head sampling ({model.config.sampling_steps} steps)", t_head,
-         t_head / args.joints),
-        (f"uncached generation, {args.uncached_joints} joints (measured)", best["uncached"],
-         per_joint_uncached),
-        (f"uncached generation, {args.joints} joints (extrapolated)", t_uncached,
-         per_joint_uncached),
+        (
+            f"  of which joint head sampling ({model.config.sampling_steps} steps)",
+            t_head,
+            t_head / args.joints,
+        ),
+        (
+            f"uncached generation, {args.uncached_joints} joints (measured)",
+            best["uncached"],
+            per_joint_uncached,
+        ),
+        (f"uncached generation, {args.joints} joints (extrapolated)", t_uncached, per_joint_uncached),
     ]
     for name, seconds, per_joint in rows:
         pj = f"{per_joint * 1e3:10.1f}" if per_joint is not None else " " * 10
         print(f"| {name:<46} | {seconds:8.2f} | {pj} |")
     ratio_prefill = t_cached / t_prefill
     ratio_cache = t_uncached / t_cached
-    print(f"cached / prefill   = {ratio_prefill:5.2f}  (target <= 2.5: "
-          f"{'met' if ratio_prefill <= 2.5 else 'MISSED'})")
-    print(f"uncached / cached  = {ratio_cache:5.1f}  (target >= 15: "
-          f"{'met' if ratio_cache >= 15 else 'MISSED'})")
+    print(
+        f"cached / prefill   = {ratio_prefill:5.2f}  (target <= 2.5: "
+        f"{'met' if ratio_prefill <= 2.5 else 'MISSED'})"
+    )
+    print(
+        f"uncached / cached  = {ratio_cache:5.1f}  (target >= 15: {'met' if ratio_cache >= 15 else 'MISSED'})"
+    )
     print(load_average())
 
 

@@ -44,8 +44,10 @@ def cpu_model() -> str:
 
 def machine() -> str:
     """One line naming the machine and software the figures come from."""
-    return (f"{cpu_model()}, {os.cpu_count()} cores, {torch.get_num_threads()} torch threads, "
-            f"python {platform.python_version()}, torch {torch.__version__}, {date.today()}")
+    return (
+        f"{cpu_model()}, {os.cpu_count()} cores, {torch.get_num_threads()} torch threads, "
+        f"python {platform.python_version()}, torch {torch.__version__}, {date.today()}"
+    )
 
 
 def load_average() -> str:

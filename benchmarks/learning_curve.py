@@ -44,9 +44,9 @@ import time
 from pathlib import Path
 
 import lightning as L
-from lightning.pytorch.callbacks import ModelCheckpoint
 import matplotlib
 import torch
+from lightning.pytorch.callbacks import ModelCheckpoint
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
@@ -54,8 +54,14 @@ import matplotlib.pyplot as plt  # noqa: E402
 from rig_lightning.cli import cli_main  # noqa: E402
 from rig_lightning.training import POINT_SKIN_NAMES  # noqa: E402
 
-PLOTTED = ("val/cd_j2j", "val/iou", "val/joint_count_error", "val/connectivity_accuracy",
-           "val/skin_points_avg_l1", "val/joint")
+PLOTTED = (
+    "val/cd_j2j",
+    "val/iou",
+    "val/joint_count_error",
+    "val/connectivity_accuracy",
+    "val/skin_points_avg_l1",
+    "val/joint",
+)
 # a CSV's column under its old name -> today's (validation's skinning scores, named apart from evaluate's)
 OLD_COLUMNS = {f"val/{old}": f"val/{new}" for old, new in POINT_SKIN_NAMES.items()}
 
@@ -101,10 +107,15 @@ class TrainingClock(L.Callback):
             return
         batch_size = trainer.datamodule.batch_size * trainer.world_size
         seconds, cpu = self.training_seconds(), time.process_time()
-        row = {"minutes": seconds / 60, "samples": trainer.global_step * batch_size,
-               "step": trainer.global_step, "lr": trainer.optimizers[0].param_groups[0]["lr"],
-               "stretch": self.stretch, "load": os.getloadavg()[0],
-               "cpu_per_second": (cpu - self.cpu_mark) / max(seconds - self.wall_mark, 1e-9)}
+        row = {
+            "minutes": seconds / 60,
+            "samples": trainer.global_step * batch_size,
+            "step": trainer.global_step,
+            "lr": trainer.optimizers[0].param_groups[0]["lr"],
+            "stretch": self.stretch,
+            "load": os.getloadavg()[0],
+            "cpu_per_second": (cpu - self.cpu_mark) / max(seconds - self.wall_mark, 1e-9),
+        }
         self.cpu_mark, self.wall_mark = cpu, seconds
         row.update({k: float(v) for k, v in sorted(trainer.callback_metrics.items())})
         self.rows.append(row)
@@ -123,12 +134,23 @@ def write_curve(rows: list[dict], out: Path) -> None:
         writer = csv.DictWriter(file, fieldnames=names)
         writer.writeheader()
         writer.writerows(rows)
-    print(f"[curve] {last['minutes']:.1f} min, {last['samples']:.0f} samples: "
-          + ", ".join(f"{k}={last[k]:.4f}" for k in PLOTTED if k in last), flush=True)
+    print(
+        f"[curve] {last['minutes']:.1f} min, {last['samples']:.0f} samples: "
+        + ", ".join(f"{k}={last[k]:.4f}" for k in PLOTTED if k in last),
+        flush=True,
+    )
 
 
-def run(out: Path, minutes: float, every: int, cli_args: list[str], steps: int | None = None,
-        keep: Path | None = None, anneal: bool = False, resume: Path | None = None) -> None:
+def run(
+    out: Path,
+    minutes: float,
+    every: int,
+    cli_args: list[str],
+    steps: int | None = None,
+    keep: Path | None = None,
+    anneal: bool = False,
+    resume: Path | None = None,
+) -> None:
     """Train until `minutes` of training time; with `resume` (a checkpoint of this curve's run),
     go on from it, appending to the CSV `out` (whose last row gives the minutes so far)."""
     if anneal and steps is None:
@@ -137,9 +159,16 @@ def run(out: Path, minutes: float, every: int, cli_args: list[str], steps: int |
     # without a step limit the schedule's length is Lightning's 1,000-epoch default: the rate
     # stays at its peak after warmup; with anneal the recipe's cosine ends at the last step
     max_steps = steps if anneal else -1
-    cli = cli_main(cli_args + ["--trainer.max_time=null", f"--trainer.max_steps={max_steps}",
-                               f"--trainer.val_check_interval={every}",
-                               "--trainer.check_val_every_n_epoch=null"], run=False)
+    cli = cli_main(
+        cli_args
+        + [
+            "--trainer.max_time=null",
+            f"--trainer.max_steps={max_steps}",
+            f"--trainer.val_check_interval={every}",
+            "--trainer.check_val_every_n_epoch=null",
+        ],
+        run=False,
+    )
     cli.trainer.callbacks.append(clock)
     if keep is not None:  # one checkpoint per validation, for `rescore`
         cli.trainer.callbacks.append(ModelCheckpoint(dirpath=keep, filename="{step}", save_top_k=-1))
@@ -178,30 +207,46 @@ def pack(ckpt: Path, out: Path) -> None:
                     state[key] = value.to(torch.bfloat16)
     out.parent.mkdir(parents=True, exist_ok=True)
     torch.save(checkpoint, out)
-    print(f"packed {ckpt} ({ckpt.stat().st_size / 2**20:.1f} MB) -> {out} ({out.stat().st_size / 2**20:.1f} MB)")
+    print(
+        f"packed {ckpt} ({ckpt.stat().st_size / 2**20:.1f} MB) -> {out} ({out.stat().st_size / 2**20:.1f} MB)"
+    )
 
 
 def read_curve(path: Path) -> list[dict[str, float]]:
     """The rows of a CSV written by `run` (empty cells left out), old column names read as
     today's (`OLD_COLUMNS`)."""
     with path.open() as file:
-        return [{OLD_COLUMNS.get(k, k): float(v) for k, v in row.items() if v != ""}
-                for row in csv.DictReader(file)]
+        return [
+            {OLD_COLUMNS.get(k, k): float(v) for k, v in row.items() if v != ""}
+            for row in csv.DictReader(file)
+        ]
 
 
-TABLE_COLUMNS = {"minutes": "{:.1f}", "samples": "{:.0f}", "val/cd_j2j": "{:.3f}",
-                 "val/iou": "{:.3f}", "val/joint_count_error": "{:.1f}",
-                 "val/connectivity_accuracy": "{:.3f}", "val/skin_points_avg_l1": "{:.3f}",
-                 "val/joint": "{:.3f}"}
+TABLE_COLUMNS = {
+    "minutes": "{:.1f}",
+    "samples": "{:.0f}",
+    "val/cd_j2j": "{:.3f}",
+    "val/iou": "{:.3f}",
+    "val/joint_count_error": "{:.1f}",
+    "val/connectivity_accuracy": "{:.3f}",
+    "val/skin_points_avg_l1": "{:.3f}",
+    "val/joint": "{:.3f}",
+}
 
 
-def trend(rows: list[dict[str, float]], count: int, names=("val/cd_j2j", "val/iou")) -> dict[str, tuple[float, float]]:
+def trend(
+    rows: list[dict[str, float]], count: int, names=("val/cd_j2j", "val/iou")
+) -> dict[str, tuple[float, float]]:
     """Per metric, its mean over the `count` rows before the last `count`, and over the last
     `count`: whether a curve still improves at its end, beyond one row's noise."""
     if count < 1 or len(rows) < 2 * count:
-        raise ValueError(f"a trend over {count} rows needs at least {2 * count} rows, the curve has {len(rows)}")
+        raise ValueError(
+            f"a trend over {count} rows needs at least {2 * count} rows, the curve has {len(rows)}"
+        )
     before, last = rows[-2 * count : -count], rows[-count:]
-    return {name: (sum(r[name] for r in before) / count, sum(r[name] for r in last) / count) for name in names}
+    return {
+        name: (sum(r[name] for r in before) / count, sum(r[name] for r in last) / count) for name in names
+    }
 
 
 def table(path: Path, every_row: int, trend_rows: int = 0) -> None:
@@ -212,14 +257,22 @@ def table(path: Path, every_row: int, trend_rows: int = 0) -> None:
     print("| " + " | ".join(name.removeprefix("val/") for name in TABLE_COLUMNS) + " |")
     print("|" + "---|" * len(TABLE_COLUMNS))
     for row in shown:
-        print("| " + " | ".join(fmt.format(row[name]) if name in row else ""
-                                for name, fmt in TABLE_COLUMNS.items()) + " |")
+        print(
+            "| "
+            + " | ".join(fmt.format(row[name]) if name in row else "" for name, fmt in TABLE_COLUMNS.items())
+            + " |"
+        )
     if rows and "val/random_cd_j2j" in rows[-1]:
         print(f"\nrandom surface points: CD-J2J {rows[-1]['val/random_cd_j2j']:.3f}")
     if trend_rows:
         means = trend(rows, trend_rows)
-        print(f"\nmean of the last {trend_rows} rows against the {trend_rows} before them: " + ", ".join(
-            f"{name.removeprefix('val/')} {before:.4f} -> {last:.4f}" for name, (before, last) in means.items()))
+        print(
+            f"\nmean of the last {trend_rows} rows against the {trend_rows} before them: "
+            + ", ".join(
+                f"{name.removeprefix('val/')} {before:.4f} -> {last:.4f}"
+                for name, (before, last) in means.items()
+            )
+        )
 
 
 def plot(curves: list[Path], out: Path) -> None:
@@ -233,8 +286,9 @@ def plot(curves: list[Path], out: Path) -> None:
                 if points:
                     ax.plot(*zip(*points), marker=".", label=label)
             if name == "val/cd_j2j":
-                baseline = [r["val/random_cd_j2j"] for rows in runs.values() for r in rows
-                            if "val/random_cd_j2j" in r]
+                baseline = [
+                    r["val/random_cd_j2j"] for rows in runs.values() for r in rows if "val/random_cd_j2j" in r
+                ]
                 if baseline:
                     ax.axhline(sum(baseline) / len(baseline), color="gray", ls="--", label="random joints")
             ax.set_title(name.removeprefix("val/"), fontsize=9)
@@ -258,19 +312,33 @@ def main(argv: list[str] | None = None) -> None:
     run_parser = commands.add_parser("run", help="train one config and record its curve")
     run_parser.add_argument("--out", type=Path, required=True, help="CSV to write")
     run_parser.add_argument("--minutes", type=float, required=True, help="training time budget")
-    run_parser.add_argument("--steps", type=int,
-                            help="stop after this many steps if that comes first: a slower machine "
-                                 "then trains exactly the steps of another's minutes (runs are "
-                                 "deterministic by step; the rate stays at its peak unless --anneal)")
-    run_parser.add_argument("--anneal", action="store_true",
-                            help="decay the learning rate over --steps (the recipe's cosine) "
-                                 "instead of keeping its peak to the end")
+    run_parser.add_argument(
+        "--steps",
+        type=int,
+        help="stop after this many steps if that comes first: a slower machine "
+        "then trains exactly the steps of another's minutes (runs are "
+        "deterministic by step; the rate stays at its peak unless --anneal)",
+    )
+    run_parser.add_argument(
+        "--anneal",
+        action="store_true",
+        help="decay the learning rate over --steps (the recipe's cosine) "
+        "instead of keeping its peak to the end",
+    )
     run_parser.add_argument("--every", type=int, default=100, help="validate every N steps")
-    run_parser.add_argument("--resume", type=Path, metavar="CKPT",
-                            help="go on from this checkpoint of the run, appending to --out "
-                                 "(--minutes is then the whole curve's budget)")
-    run_parser.add_argument("--keep-checkpoints", type=Path, metavar="DIR",
-                            help="save a checkpoint at every validation (step=N.ckpt) for rescore")
+    run_parser.add_argument(
+        "--resume",
+        type=Path,
+        metavar="CKPT",
+        help="go on from this checkpoint of the run, appending to --out "
+        "(--minutes is then the whole curve's budget)",
+    )
+    run_parser.add_argument(
+        "--keep-checkpoints",
+        type=Path,
+        metavar="DIR",
+        help="save a checkpoint at every validation (step=N.ckpt) for rescore",
+    )
     rescore_parser = commands.add_parser("rescore", help="validate a run's kept checkpoints again")
     rescore_parser.add_argument("kept", type=Path, help="the run's --keep-checkpoints folder")
     rescore_parser.add_argument("--curve", type=Path, required=True, help="the run's CSV")
@@ -284,12 +352,25 @@ def main(argv: list[str] | None = None) -> None:
     table_parser = commands.add_parser("table", help="print one curve as a markdown table")
     table_parser.add_argument("curve", type=Path)
     table_parser.add_argument("--every-row", type=int, default=1, help="show every k-th row")
-    table_parser.add_argument("--trend", type=int, default=0, metavar="K",
-                              help="also print the mean CD-J2J and IoU of the last K rows against the K before")
+    table_parser.add_argument(
+        "--trend",
+        type=int,
+        default=0,
+        metavar="K",
+        help="also print the mean CD-J2J and IoU of the last K rows against the K before",
+    )
     args = parser.parse_args(argv)
     if args.command == "run":
-        run(args.out, args.minutes, args.every, cli_args, args.steps, args.keep_checkpoints, args.anneal,
-            args.resume)
+        run(
+            args.out,
+            args.minutes,
+            args.every,
+            cli_args,
+            args.steps,
+            args.keep_checkpoints,
+            args.anneal,
+            args.resume,
+        )
     elif args.command == "rescore":
         rescore(args.kept, args.curve, args.out, cli_args)
     elif args.command == "pack":

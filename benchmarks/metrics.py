@@ -44,12 +44,21 @@ def best_time(fn, repeats: int) -> float:
 
 def machine() -> str:
     cpuinfo = Path("/proc/cpuinfo")
-    names = [line.split(":", 1)[1].strip() for line in cpuinfo.read_text().splitlines()
-             if line.startswith("model name")] if cpuinfo.exists() else []
+    names = (
+        [
+            line.split(":", 1)[1].strip()
+            for line in cpuinfo.read_text().splitlines()
+            if line.startswith("model name")
+        ]
+        if cpuinfo.exists()
+        else []
+    )
     cpu = names[0] if names else platform.machine()
-    return (f"{cpu}, {torch.get_num_threads()} threads, python {platform.python_version()}, "
-            f"torch {torch.__version__}, trimesh {trimesh.__version__}, "
-            f"embree {'yes' if trimesh.ray.has_embree else 'no'}")
+    return (
+        f"{cpu}, {torch.get_num_threads()} threads, python {platform.python_version()}, "
+        f"torch {torch.__version__}, trimesh {trimesh.__version__}, "
+        f"embree {'yes' if trimesh.ray.has_embree else 'no'}"
+    )
 
 
 def main() -> None:
@@ -73,8 +82,10 @@ def main() -> None:
     rays = best_time(lambda: feature_size(mesh.vertices, mesh.faces, joints, parents), args.repeats)
 
     print(f"machine: {machine()}")
-    print(f"skeleton metrics, batch {args.batch} x {args.joints} joints: {skeleton:.3f} s/batch "
-          f"({1e3 * skeleton / args.batch:.1f} ms/shape, best of {args.repeats})")
+    print(
+        f"skeleton metrics, batch {args.batch} x {args.joints} joints: {skeleton:.3f} s/batch "
+        f"({1e3 * skeleton / args.batch:.1f} ms/shape, best of {args.repeats})"
+    )
     print(f"  of which tree edit distance: {ted:.3f} s/batch ({100 * ted / skeleton:.0f}%)")
     print(f"feature_size, {len(mesh.faces)} faces x {args.joints} joints: {rays:.3f} s/asset")
 

@@ -20,6 +20,7 @@ Python path on 2 CPU cores (one mesh rigged interactively, as a Blender add-on w
 the ratio is printed for both rows. `--model` defaults to the model shipped in the package; a
 network with random weights cannot stand in (it does not stop at a realistic count).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -64,9 +65,20 @@ def python_runs(model, mesh: Path, folder: Path, options: RigOptions, repeats: i
 def cli_seconds(mesh: Path, folder: Path, model: Path, options: RigOptions, repeats: int) -> float | str:
     """Best wall seconds of `rig-lightning rig` on `mesh` as a child process, after one warm-up;
     the command's last line on stderr when it fails."""
-    command = [sys.executable, "-m", "rig_lightning", "rig", str(mesh), "--out", str(folder / "cli"),
-               "--model", str(model), f"--skin_points={options.skin_points}",
-               f"--max_joints={options.max_joints}", f"--min_joints={options.min_joints}"]
+    command = [
+        sys.executable,
+        "-m",
+        "rig_lightning",
+        "rig",
+        str(mesh),
+        "--out",
+        str(folder / "cli"),
+        "--model",
+        str(model),
+        f"--skin_points={options.skin_points}",
+        f"--max_joints={options.max_joints}",
+        f"--min_joints={options.min_joints}",
+    ]
     env = os.environ | {"OMP_NUM_THREADS": str(torch.get_num_threads())}
     best = float("inf")
     for run in range(repeats + 1):
@@ -83,7 +95,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--model", default="shipped", help="shipped, a model folder or a .ckpt")
     parser.add_argument("--vertices", type=int, default=20000)
-    parser.add_argument("--joints", type=int, default=None, help="joints forced (default: where the model stops)")
+    parser.add_argument(
+        "--joints", type=int, default=None, help="joints forced (default: where the model stops)"
+    )
     parser.add_argument("--skin-points", type=int, default=RigOptions.skin_points)
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--threads", type=int, default=torch.get_num_threads())
@@ -95,9 +109,14 @@ def main() -> None:
     model = load_model(path)
     generation = generation_of(model).overridden(None, None, None, RigOptions.samples)  # as `rig` defaults
     limit = model.config.max_joints if args.joints is None else args.joints
-    options = RigOptions(samples=generation.num_samples, temperature=generation.temperature,
-                         pointer_temperature=generation.pointer_temperature, max_joints=limit,
-                         min_joints=0 if args.joints is None else args.joints, skin_points=args.skin_points)
+    options = RigOptions(
+        samples=generation.num_samples,
+        temperature=generation.temperature,
+        pointer_temperature=generation.pointer_temperature,
+        max_joints=limit,
+        min_joints=0 if args.joints is None else args.joints,
+        skin_points=args.skin_points,
+    )
     with tempfile.TemporaryDirectory() as folder:
         mesh = Path(folder) / "creature.obj"
         num_vertices, num_faces = creature_obj(mesh, args.vertices)
@@ -108,10 +127,12 @@ def main() -> None:
 
     print(f"machine: {machine()}")
     joints = "/".join(map(str, sorted({run["joints"] for run in runs})))
-    print(f"model {args.model} ({path}), procedural humanoid of {num_vertices} vertices and {num_faces} faces, "
-          f"{joints} joints {'forced' if args.joints else 'generated'}, best of {options.samples} skeletons, "
-          f"temperature {options.temperature}, {options.skin_points or 'every vertex as'} skin points, "
-          f"best of {args.repeats} runs")
+    print(
+        f"model {args.model} ({path}), procedural humanoid of {num_vertices} vertices and {num_faces} faces, "
+        f"{joints} joints {'forced' if args.joints else 'generated'}, best of {options.samples} skeletons, "
+        f"temperature {options.temperature}, {options.skin_points or 'every vertex as'} skin points, "
+        f"best of {args.repeats} runs"
+    )
     print(f"| {'stage (Python path)':<22} | {'seconds':>8} |")
     print(f"|{'-' * 24}|{'-' * 10}|")
     for stage in STAGES:
@@ -128,7 +149,9 @@ def main() -> None:
         print(f"CLI: rig-lightning rig failed: {cli}")
     verdict = "met" if total <= TARGET_SECONDS else "MISSED"
     print(f"target: the Python path under {TARGET_SECONDS:.0f} s: {verdict}")
-    print(f"peak resident memory of this process: {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MiB")
+    print(
+        f"peak resident memory of this process: {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MiB"
+    )
     print(load_average())
 
 

@@ -10,6 +10,7 @@ scipy and torch) is included. On a machine shared with other jobs wall-clock rat
 load, so the CPU seconds per asset (this process and its workers) are printed too: 2 / that is
 the rate 2 idle cores would reach. The figures for this machine are in docs/synthetic_data.md.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -39,8 +40,10 @@ def category_times(per_category: int, seed: int) -> None:
             seconds.append(time.perf_counter() - start)
             joints.append(asset.rig.num_joints)
             vertices.append(len(asset.vertices))
-        print(f"  {category:12s} {np.mean(seconds):8.3f} {min(seconds):6.3f} {max(seconds):6.3f} "
-              f"{np.mean(joints):7.1f} {np.mean(vertices):9.0f}")
+        print(
+            f"  {category:12s} {np.mean(seconds):8.3f} {min(seconds):6.3f} {max(seconds):6.3f} "
+            f"{np.mean(joints):7.1f} {np.mean(vertices):9.0f}"
+        )
 
 
 def cpu_seconds() -> float:
@@ -56,8 +59,10 @@ def synth_rate(num: int, seed: int, workers: int, out: Path) -> tuple[float, flo
     run_synth(out, num=num, seed=seed, shard_size=64, workers=workers)
     wall, cpu = time.perf_counter() - wall, cpu_seconds() - cpu
     size = sum(path.stat().st_size for path in out.glob("*.tar")) / 2**20
-    print(f"  {workers} worker(s): {num} assets in {wall:.1f} s = {num / wall:.2f} assets/s, "
-          f"{cpu / num:.3f} CPU s/asset ({size:.1f} MiB of shards), load {os.getloadavg()[0]:.1f}")
+    print(
+        f"  {workers} worker(s): {num} assets in {wall:.1f} s = {num / wall:.2f} assets/s, "
+        f"{cpu / num:.3f} CPU s/asset ({size:.1f} MiB of shards), load {os.getloadavg()[0]:.1f}"
+    )
     return num / wall, cpu / num
 
 
@@ -68,20 +73,28 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, default=2, help="measurements per worker count")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
-    print(f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
-          f"load average {os.getloadavg()[0]:.2f} at start")
+    print(
+        f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+        f"load average {os.getloadavg()[0]:.2f} at start"
+    )
     category_times(args.per_category, args.seed)
     print(f"run_synth, {args.num} assets:")
     runs = {1: [], 2: []}
     with tempfile.TemporaryDirectory() as scratch:
         for round_ in range(args.rounds):
             for workers, measured in runs.items():
-                measured.append(synth_rate(args.num, args.seed, workers, Path(scratch) / f"{workers}_{round_}"))
+                measured.append(
+                    synth_rate(args.num, args.seed, workers, Path(scratch) / f"{workers}_{round_}")
+                )
     best = {workers: max(rate for rate, _ in measured) for workers, measured in runs.items()}
     cpu = np.median([cost for _, cost in runs[2]])
-    print(f"best rates: 1 worker {best[1]:.2f}, 2 workers {best[2]:.2f} assets/s; speed-up {best[2] / best[1]:.2f}x")
-    print(f"{TARGET_ASSETS} assets with 2 workers: {TARGET_ASSETS / best[2] / 60:.0f} min at the best measured rate, "
-          f"{TARGET_ASSETS * cpu / 2 / 60:.0f} min on 2 idle cores ({cpu:.3f} CPU s/asset); target: well under 60")
+    print(
+        f"best rates: 1 worker {best[1]:.2f}, 2 workers {best[2]:.2f} assets/s; speed-up {best[2] / best[1]:.2f}x"
+    )
+    print(
+        f"{TARGET_ASSETS} assets with 2 workers: {TARGET_ASSETS / best[2] / 60:.0f} min at the best measured rate, "
+        f"{TARGET_ASSETS * cpu / 2 / 60:.0f} min on 2 idle cores ({cpu:.3f} CPU s/asset); target: well under 60"
+    )
     print(f"load average {os.getloadavg()[0]:.2f} at the end")
 
 

@@ -43,8 +43,9 @@ from rig_lightning.training import NETWORK_INPUTS, adamw
 MATMUL_SIZE = 2048
 
 
-def random_batch(batch: int, num_points: int, max_joints: int, joint_range: tuple[int, int],
-                 generator: torch.Generator) -> dict[str, torch.Tensor]:
+def random_batch(
+    batch: int, num_points: int, max_joints: int, joint_range: tuple[int, int], generator: torch.Generator
+) -> dict[str, torch.Tensor]:
     """A batch in the layout of docs/contracts.md: points in the model frame's box, unit normals,
     K ~ U[joint_range] joints per shape forming a random tree (parent index < own index; the
     order matters to no cost), skin weights softmax(random) over the K joints, feature size
@@ -65,8 +66,12 @@ def random_batch(batch: int, num_points: int, max_joints: int, joint_range: tupl
     return {
         "points": torch.rand(batch, num_points, 3, generator=generator) - 0.5,
         "normals": torch.nn.functional.normalize(
-            torch.randn(batch, num_points, 3, generator=generator), dim=-1),
-        "joints": joints, "parents": parents, "num_joints": counts, "skin": skin,
+            torch.randn(batch, num_points, 3, generator=generator), dim=-1
+        ),
+        "joints": joints,
+        "parents": parents,
+        "num_joints": counts,
+        "skin": skin,
         "joint_mask": torch.arange(max_joints)[None] < counts[:, None],
         "feature_size": feature_size,
     }
@@ -78,8 +83,7 @@ def training_step(preset: str, batch_size: int, generator: torch.Generator, adam
     fused one (the same parameter groups)."""
     model = working_model(preset).train()
     c = model.config
-    batch = random_batch(batch_size, c.num_points, c.max_joints, (7, min(63, c.max_joints)),
-                         generator)
+    batch = random_batch(batch_size, c.num_points, c.max_joints, (7, min(63, c.max_joints)), generator)
     inputs = [batch[key] for key in NETWORK_INPUTS]
     optimizer = adamw(model, lr=3e-4, weight_decay=0.05, betas=(0.9, 0.95))  # training's optimizer
     if adamw_loop:
@@ -99,8 +103,7 @@ def _cpu_attention_flops(query, key, value, *args, out_shape=None, **kwargs) -> 
     return flop_counter.sdpa_flop_count(query, key, value)
 
 
-def _cpu_attention_backward_flops(grad_out, query, key, value, *args, out_shape=None,
-                                  **kwargs) -> int:
+def _cpu_attention_backward_flops(grad_out, query, key, value, *args, out_shape=None, **kwargs) -> int:
     return flop_counter.sdpa_backward_flop_count(grad_out, query, key, value)
 
 
@@ -108,8 +111,7 @@ def _cpu_attention_backward_flops(grad_out, query, key, value, *args, out_shape=
 # that scaled_dot_product_attention dispatches to (with or without a mask) counted as 0 FLOPs.
 CPU_ATTENTION = {
     torch.ops.aten._scaled_dot_product_flash_attention_for_cpu: _cpu_attention_flops,
-    torch.ops.aten._scaled_dot_product_flash_attention_for_cpu_backward:
-        _cpu_attention_backward_flops,
+    torch.ops.aten._scaled_dot_product_flash_attention_for_cpu_backward: _cpu_attention_backward_flops,
 }
 
 
@@ -137,13 +139,21 @@ def print_profile(preset: str, step) -> None:
     groups = defaultdict(float)
     for e in events:
         name = e.key
-        kind = ("attention" if "attention" in name
-                else "matmul" if name in ("aten::mm", "aten::addmm", "aten::bmm", "aten::baddbmm")
-                else "other")
+        kind = (
+            "attention"
+            if "attention" in name
+            else "matmul"
+            if name in ("aten::mm", "aten::addmm", "aten::bmm", "aten::baddbmm")
+            else "other"
+        )
         groups[kind] += e.self_cpu_time_total
     total = sum(groups.values())
-    print("share of self CPU time: " + ", ".join(
-        f"{kind} {100 * t / total:.0f}%" for kind, t in sorted(groups.items(), key=lambda x: -x[1])))
+    print(
+        "share of self CPU time: "
+        + ", ".join(
+            f"{kind} {100 * t / total:.0f}%" for kind, t in sorted(groups.items(), key=lambda x: -x[1])
+        )
+    )
 
 
 def metrics_vs_generation(shapes: int, joints: int, rounds: int, generator: torch.Generator):
@@ -156,13 +166,19 @@ def metrics_vs_generation(shapes: int, joints: int, rounds: int, generator: torc
     def generate() -> None:
         gen = torch.Generator().manual_seed(0)
         with torch.inference_mode():
-            predicted[:] = model.generate(gt["points"], gt["normals"], max_joints=joints,
-                                          min_joints=joints, generator=gen)
+            predicted[:] = model.generate(
+                gt["points"], gt["normals"], max_joints=joints, min_joints=joints, generator=gen
+            )
 
     def score() -> None:
         metric = SkeletonMetrics()
-        metric.update([s.joints for s in predicted], [s.parents for s in predicted],
-                      list(gt["joints"]), list(gt["parents"]), list(gt["feature_size"]))
+        metric.update(
+            [s.joints for s in predicted],
+            [s.parents for s in predicted],
+            list(gt["joints"]),
+            list(gt["parents"]),
+            list(gt["feature_size"]),
+        )
         metric.compute()
 
     generate()  # the skeletons to score exist before the first round
@@ -172,15 +188,23 @@ def metrics_vs_generation(shapes: int, joints: int, rounds: int, generator: torc
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--presets", nargs="+", default=["small", "paper"])
-    parser.add_argument("--batch", nargs="+", type=int, default=[16, 2],
-                        help="batch size of each preset, in the order of --presets")
+    parser.add_argument(
+        "--batch",
+        nargs="+",
+        type=int,
+        default=[16, 2],
+        help="batch size of each preset, in the order of --presets",
+    )
     parser.add_argument("--rounds", type=int, default=2)
     parser.add_argument("--profile", nargs="*", default=[], metavar="PRESET")
     parser.add_argument("--metric-shapes", type=int, default=32)
     parser.add_argument("--metric-joints", type=int, default=64)
     parser.add_argument("--threads", type=int, default=torch.get_num_threads())
-    parser.add_argument("--adamw-loop", action="store_true",
-                        help="also time every preset with torch's per-parameter AdamW loop")
+    parser.add_argument(
+        "--adamw-loop",
+        action="store_true",
+        help="also time every preset with torch's per-parameter AdamW loop",
+    )
     args = parser.parse_args()
     if len(args.batch) != len(args.presets):
         parser.error("give one --batch per preset")
@@ -206,21 +230,27 @@ def main() -> None:
 
     print(f"fp32 matmul {MATMUL_SIZE}^2: {peak / 1e9:.1f} GFLOP/s")
     name_width = max(6, *(len(name) for name, _ in rows))
-    print(f"| {'preset':<{name_width}} | {'params':>7} | {'batch':>5} | {'tokens':>6} | {'s / step':>8} | "
-          f"{'samples/s':>9} | {'GFLOP / step':>12} | {'attention':>9} | {'GFLOP/s':>7} | "
-          f"{'of matmul':>9} |")
+    print(
+        f"| {'preset':<{name_width}} | {'params':>7} | {'batch':>5} | {'tokens':>6} | {'s / step':>8} | "
+        f"{'samples/s':>9} | {'GFLOP / step':>12} | {'attention':>9} | {'GFLOP/s':>7} | "
+        f"{'of matmul':>9} |"
+    )
     print("|" + "|".join("-" * (w + 2) for w in (name_width, 7, 5, 6, 8, 9, 12, 9, 7, 9)) + "|")
     for preset, batch_size in rows:
         seconds = best[preset]
         achieved = flops[preset] / seconds
-        print(f"| {preset:<{name_width}} | {params[preset] / 1e6:6.1f}M | {batch_size:>5} | "
-              f"{tokens[preset]:>6} | {seconds:8.2f} | {batch_size / seconds:9.2f} | "
-              f"{flops[preset] / 1e9:12.1f} | {100 * attention[preset] / flops[preset]:8.0f}% | "
-              f"{achieved / 1e9:7.1f} | {100 * achieved / peak:8.0f}% |")
+        print(
+            f"| {preset:<{name_width}} | {params[preset] / 1e6:6.1f}M | {batch_size:>5} | "
+            f"{tokens[preset]:>6} | {seconds:8.2f} | {batch_size / seconds:9.2f} | "
+            f"{flops[preset] / 1e9:12.1f} | {100 * attention[preset] / flops[preset]:8.0f}% | "
+            f"{achieved / 1e9:7.1f} | {100 * achieved / peak:8.0f}% |"
+        )
     if "paper" in best:
         fraction = flops["paper"] / best["paper"] / peak
-        print(f"paper: achieved / matmul FLOP/s = {100 * fraction:.0f}%  (target >= 40%: "
-              f"{'met' if fraction >= 0.4 else 'MISSED'})")
+        print(
+            f"paper: achieved / matmul FLOP/s = {100 * fraction:.0f}%  (target >= 40%: "
+            f"{'met' if fraction >= 0.4 else 'MISSED'})"
+        )
     for preset in args.profile:
         print_profile(preset, steps[preset])
 
@@ -229,8 +259,10 @@ def main() -> None:
     print(f"\nsmall preset, {args.metric_shapes} shapes x {args.metric_joints} joints (forced):")
     print(f"generation (one batch, KV cache)       {times['generation']:7.2f} s")
     print(f"SkeletonMetrics.update + compute       {times['metrics']:7.2f} s")
-    print(f"metrics / generation = {ratio:.2f}  (target well under 1, here < 0.5: "
-          f"{'met' if ratio < 0.5 else 'MISSED'})")
+    print(
+        f"metrics / generation = {ratio:.2f}  (target well under 1, here < 0.5: "
+        f"{'met' if ratio < 0.5 else 'MISSED'})"
+    )
     print(load_average())
 
 

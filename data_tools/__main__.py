@@ -1,4 +1,5 @@
 """`rig-data`: make and inspect training shards (synth, convert, packages, stats)."""
+
 from __future__ import annotations
 
 import argparse
@@ -28,8 +29,9 @@ def convert(inputs: list[Path], out: Path, shard_size: int = 256) -> int:
     return 0 if kept or not report["assets"] else 1
 
 
-def packages(out: Path, cache: Path, package: list[str] | None = None, shard_size: int = 256,
-             list_only: bool = False) -> int:
+def packages(
+    out: Path, cache: Path, package: list[str] | None = None, shard_size: int = 256, list_only: bool = False
+) -> int:
     """Rigged assets of registry packages (0 A.D., SuperTuxKart, ...) as shards split by package,
     with manifest.json (package, version, file, sha256, licence, category, joints, why dropped)."""
     from data_tools.real import PACKAGES, package_named, run_packages
@@ -81,8 +83,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     command = commands.add_parser("packages", help=packages.__doc__)
     command.add_argument("--out", type=Path, default=Path("data/real"))
-    command.add_argument("--cache", type=Path, default=Path.home() / ".cache" / "rig_lightning" / "packages",
-                         help="downloads and unpacked packages, reused by later runs")
+    command.add_argument(
+        "--cache",
+        type=Path,
+        default=Path.home() / ".cache" / "rig_lightning" / "packages",
+        help="downloads and unpacked packages, reused by later runs",
+    )
     command.add_argument("--package", action="append", metavar="NAME", help="only this package (repeatable)")
     command.add_argument("--shard-size", dest="shard_size", type=int, default=256)
     command.add_argument("--list", dest="list_only", action="store_true", help="list the catalogue and exit")

@@ -22,7 +22,7 @@ import numpy as np
 import trimesh
 from tqdm import tqdm
 
-from rig_lightning.io.mesh import RENORMALIZE_TOLERANCE, RiggedMesh, RigFileError
+from rig_lightning.io.mesh import RENORMALIZE_TOLERANCE, RigFileError, RiggedMesh
 from rig_lightning.io.readers import FORMATS, format_of, read_rigged
 from rig_lightning.io.rignet import read_rignet
 from rig_lightning.io.shards import Asset, DatasetWriter
@@ -353,13 +353,16 @@ def run_convert(
                 asset, entry = convert_one(candidate, rules)
             except Exception as error:  # a bug, not bad input: show it, report it, convert the rest
                 tqdm.write(traceback.format_exc(), file=sys.stderr, end="")
-                asset, entry = None, {
-                    "input": str(candidate.path),
-                    "source": candidate.source,
-                    "format": candidate.format,
-                    "status": "dropped",
-                    "reason": f"internal error (a bug): {type(error).__name__}: {error}",
-                }
+                asset, entry = (
+                    None,
+                    {
+                        "input": str(candidate.path),
+                        "source": candidate.source,
+                        "format": candidate.format,
+                        "status": "dropped",
+                        "reason": f"internal error (a bug): {type(error).__name__}: {error}",
+                    },
+                )
             if asset is None:
                 tqdm.write(f"{entry['input']}: {entry['reason']}", file=sys.stderr)  # above the bar
             else:

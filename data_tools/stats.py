@@ -1,4 +1,5 @@
 """`rig-data stats`: what a set of shards holds, as the paper's data table and figure."""
+
 from __future__ import annotations
 
 import json
@@ -31,8 +32,12 @@ def _reason(error: Exception) -> str:
 def _summary(values: list[int]) -> dict | None:
     if not values:
         return None
-    return {"min": int(np.min(values)), "max": int(np.max(values)),
-            "mean": float(np.mean(values)), "median": float(np.median(values))}
+    return {
+        "min": int(np.min(values)),
+        "max": int(np.max(values)),
+        "mean": float(np.mean(values)),
+        "median": float(np.median(values)),
+    }
 
 
 def collect_stats(shards: str) -> dict:

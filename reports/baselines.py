@@ -16,6 +16,7 @@ scores a model: the same examples (its evaluation stream, same seed) and the sam
 - Skinning, Blender's automatic weights (bone heat, `bone_heat.py`), given the GT skeleton: needs
   an interpreter with `bpy`; its unweighted vertices are scored as zero rows and counted.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -70,8 +71,9 @@ def _root(parents: torch.Tensor) -> int:
     return int((parents < 0).nonzero()[0])
 
 
-def score_baselines(data: str, num_points: int, max_joints: int, seed: int,
-                    blender_python: str | None) -> dict[str, dict]:
+def score_baselines(
+    data: str, num_points: int, max_joints: int, seed: int, blender_python: str | None
+) -> dict[str, dict]:
     """Metrics of every baseline on every sample of `data` (all read as the "test" split), by name:
     `random` (skeleton and connectivity metrics), `spanning_tree` (connectivity), `nearest_bone`
     and `bone_heat` (skinning). `bone_heat` is `{"not_measured": why}` without `blender_python`;
@@ -79,34 +81,59 @@ def score_baselines(data: str, num_points: int, max_joints: int, seed: int,
     (one message per shape bone heat could not rig, scored as all vertices unweighted)."""
     config = ExampleConfig(num_points, max_joints, keep_mesh=True)
     stream = EvalStream("test", resolve_datasets(data, "test"), config, BATCH_SIZE, seed)
-    random_skeleton, random_tree, spanning_tree = SkeletonMetrics(), ConnectivityMetrics(), ConnectivityMetrics()
+    random_skeleton, random_tree, spanning_tree = (
+        SkeletonMetrics(),
+        ConnectivityMetrics(),
+        ConnectivityMetrics(),
+    )
     nearest_bone = SkinningMetrics()
     rng = np.random.default_rng(seed)
     meshes, skins, keys = [], [], []  # for bone heat, rigged in one Blender process at the end
     for batch in stream:
         gt_joints, gt_parents, tolerance = zip(*(unpad(batch, i) for i in range(len(batch["points"]))))
         clouds = batch["points"].numpy()
-        joints = [torch.from_numpy(F.random_surface_joints(c, len(j), rng)) for c, j in zip(clouds, gt_joints)]
+        joints = [
+            torch.from_numpy(F.random_surface_joints(c, len(j), rng)) for c, j in zip(clouds, gt_joints)
+        ]
         # GT joints are in BFS order, the root first, as a random tree's are
         trees = [torch.from_numpy(random_tree_parents(len(j), rng)) for j in gt_joints]
         random_skeleton.update(joints, trees, gt_joints, gt_parents, tolerance)
         random_tree.update(trees, gt_joints, gt_parents)
-        spanning_tree.update([torch.from_numpy(spanning_tree_parents(j.numpy(), _root(p)))
-                              for j, p in zip(gt_joints, gt_parents)], gt_joints, gt_parents)
+        spanning_tree.update(
+            [
+                torch.from_numpy(spanning_tree_parents(j.numpy(), _root(p)))
+                for j, p in zip(gt_joints, gt_parents)
+            ],
+            gt_joints,
+            gt_parents,
+        )
         # the shards are in the metric frame, as the GT joints are
-        nearest_bone.update([torch.from_numpy(nearest_bone_weights(v.numpy(), j.numpy(), p.numpy()))
-                             for v, j, p in zip(batch["mesh_vertices"], gt_joints, gt_parents)], batch["mesh_skin"])
-        meshes += [tuple(x.numpy() for x in mesh)
-                   for mesh in zip(batch["mesh_vertices"], batch["mesh_faces"], gt_joints, gt_parents)]
+        nearest_bone.update(
+            [
+                torch.from_numpy(nearest_bone_weights(v.numpy(), j.numpy(), p.numpy()))
+                for v, j, p in zip(batch["mesh_vertices"], gt_joints, gt_parents)
+            ],
+            batch["mesh_skin"],
+        )
+        meshes += [
+            tuple(x.numpy() for x in mesh)
+            for mesh in zip(batch["mesh_vertices"], batch["mesh_faces"], gt_joints, gt_parents)
+        ]
         skins += batch["mesh_skin"]
         keys += batch["__key__"]
     return {
-        "random": random_skeleton.compute() | {k: v for k, v in random_tree.compute().items() if k != "num_shapes"},
+        "random": random_skeleton.compute()
+        | {k: v for k, v in random_tree.compute().items() if k != "num_shapes"},
         "spanning_tree": spanning_tree.compute(),
         "nearest_bone": nearest_bone.compute(),
-        "bone_heat": (score_bone_heat(meshes, skins, keys, blender_python) if blender_python else
-                      {"not_measured": 'no interpreter with bpy given (pip install "bpy==4.5.*" in a '
-                                       "virtual environment, then --blender-python)"}),
+        "bone_heat": (
+            score_bone_heat(meshes, skins, keys, blender_python)
+            if blender_python
+            else {
+                "not_measured": 'no interpreter with bpy given (pip install "bpy==4.5.*" in a '
+                "virtual environment, then --blender-python)"
+            }
+        ),
     }
 
 

@@ -21,6 +21,7 @@ The child runs in a process of its own for every batch, as `rig_lightning.io.ble
 the scene is global state, and bpy's exit handlers can hang the interpreter (it leaves with
 `os._exit`). Blender's stdout (its "Bone Heat Weighting" warnings) is not parsed.
 """
+
 from __future__ import annotations
 
 import os
@@ -40,11 +41,14 @@ WELD_DECIMALS = 6  # vertices equal to 1e-6 (metric frame) are one vertex for Bl
 def weld(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Coincident vertices merged: (welded vertices (W, 3), their faces without the ones that
     collapsed, and for each input vertex its welded vertex's index (V,))."""
-    welded, inverse = np.unique(np.round(np.asarray(vertices, np.float64), WELD_DECIMALS), axis=0,
-                                return_inverse=True)
+    welded, inverse = np.unique(
+        np.round(np.asarray(vertices, np.float64), WELD_DECIMALS), axis=0, return_inverse=True
+    )
     inverse = inverse.reshape(-1)
     corners = inverse[np.asarray(faces, np.int64)]
-    kept = (corners[:, 0] != corners[:, 1]) & (corners[:, 1] != corners[:, 2]) & (corners[:, 0] != corners[:, 2])
+    kept = (
+        (corners[:, 0] != corners[:, 1]) & (corners[:, 1] != corners[:, 2]) & (corners[:, 0] != corners[:, 2])
+    )
     return welded, corners[kept], inverse
 
 
@@ -74,8 +78,9 @@ def bone_segments(joints: np.ndarray, parents: np.ndarray) -> list[tuple[int, np
     return fixed
 
 
-def bone_heat_weights(meshes: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]],
-                      python: str) -> list[tuple[np.ndarray, int] | str]:
+def bone_heat_weights(
+    meshes: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]], python: str
+) -> list[tuple[np.ndarray, int] | str]:
     """For each (vertices, faces, joints, parents) in the metric frame: (weights (V, K) with rows
     summing to 1 or all zero, the count of unweighted vertices), or the reason it failed."""
     from rig_lightning.io.external import run_tool
@@ -87,11 +92,17 @@ def bone_heat_weights(meshes: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.
         for i, (vertices, faces, joints, parents) in enumerate(meshes):
             welded, welded_faces, inverse = weld(vertices, faces)
             inverses.append(inverse)
-            arrays |= {f"vertices_{i}": welded, f"faces_{i}": welded_faces,
-                       f"joints_{i}": np.asarray(joints, np.float64), f"parents_{i}": np.asarray(parents, np.int64)}
+            arrays |= {
+                f"vertices_{i}": welded,
+                f"faces_{i}": welded_faces,
+                f"joints_{i}": np.asarray(joints, np.float64),
+                f"parents_{i}": np.asarray(parents, np.int64),
+            }
         np.savez(source, count=len(meshes), **arrays)
         try:
-            run_tool([python, __file__, str(source), str(target)], source, "Blender (bone heat)", CHILD_TIMEOUT)
+            run_tool(
+                [python, __file__, str(source), str(target)], source, "Blender (bone heat)", CHILD_TIMEOUT
+            )
         except RigFileError as error:
             return [f"bone heat: {error.reason}"] * len(meshes)
         done = np.load(target)
@@ -111,7 +122,9 @@ def bone_heat_weights(meshes: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.
 # The child process (imports bpy)
 
 
-def _rig_one(bpy, vertices: np.ndarray, faces: np.ndarray, joints: np.ndarray, parents: np.ndarray) -> np.ndarray:
+def _rig_one(
+    bpy, vertices: np.ndarray, faces: np.ndarray, joints: np.ndarray, parents: np.ndarray
+) -> np.ndarray:
     """Raw automatic weights (V, K) of one mesh, summed per owner joint."""
     bpy.ops.wm.read_factory_settings(use_empty=True)
     mesh = bpy.data.meshes.new("mesh")
@@ -149,14 +162,17 @@ def main(source: str, target: str) -> None:
     try:
         import bpy
     except ImportError:
-        print('bone heat needs bpy: pip install "bpy==4.5.*" (numpy<2; a virtual environment)', file=sys.stderr)
+        print(
+            'bone heat needs bpy: pip install "bpy==4.5.*" (numpy<2; a virtual environment)', file=sys.stderr
+        )
         os._exit(1)
     data = np.load(source)
     out = {}
     for i in range(int(data["count"])):
         try:
-            out[f"weights_{i}"] = _rig_one(bpy, data[f"vertices_{i}"], data[f"faces_{i}"],
-                                           data[f"joints_{i}"], data[f"parents_{i}"])
+            out[f"weights_{i}"] = _rig_one(
+                bpy, data[f"vertices_{i}"], data[f"faces_{i}"], data[f"joints_{i}"], data[f"parents_{i}"]
+            )
         except Exception as error:  # noqa: BLE001 - one mesh's failure is reported, the batch goes on
             out[f"error_{i}"] = np.array(f"{type(error).__name__}: {error}".splitlines()[0])
     np.savez(target, **out)

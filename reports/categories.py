@@ -12,6 +12,7 @@ joint) for the skeleton metrics, every shape for the joint counts and connectivi
 with GT skin weights for the skinning metrics. That is the mean over all shapes that one
 evaluation of the whole set gives.
 """
+
 from __future__ import annotations
 
 import io
@@ -50,8 +51,15 @@ def _split(urls: list[str], folder: Path, limit: int | None, open_shards: ExitSt
         except SampleError as error:
             unreadable.append(f"{sample.get('__url__', '?')}: {error}")
             continue
-        entry = categories.setdefault(asset.category, {"shards": str(folder / f"{asset.category}.tar"),
-                                                       "shapes": 0, "skin_shapes": 0, "packages": Counter()})
+        entry = categories.setdefault(
+            asset.category,
+            {
+                "shards": str(folder / f"{asset.category}.tar"),
+                "shapes": 0,
+                "skin_shapes": 0,
+                "packages": Counter(),
+            },
+        )
         if limit is not None and entry["shapes"] >= limit:
             continue
         if asset.category not in writers:
@@ -72,9 +80,11 @@ def _split(urls: list[str], folder: Path, limit: int | None, open_shards: ExitSt
 
 def _keep_going(errors: list[str]):
     """A WebDataset handler that records a shard's read error and goes on with the next."""
+
     def handler(error: Exception) -> bool:
         errors.append(str(error))
         return True
+
     return handler
 
 
@@ -92,14 +102,19 @@ def pooled(rows: list[dict], skin_shapes: list[int]) -> dict:
     """The whole set's metrics from per-category `rows` (one method's metric dicts) and each
     category's count of shapes with GT skin weights. Keys missing or null in a row count with
     weight 0 there; a key no row has is null; counts (`num_*`) are summed."""
-    keys = [k for k in dict.fromkeys(k for row in rows for k in row) if isinstance(_first(rows, k), (int, float))]
+    keys = [
+        k for k in dict.fromkeys(k for row in rows for k in row) if isinstance(_first(rows, k), (int, float))
+    ]
     out: dict = {}
     for key in keys:
         if key.startswith("num_"):
             out[key] = float(sum(row.get(key) or 0 for row in rows))
             continue
-        pairs = [(row[key], metric_weight(key, row, skin)) for row, skin in zip(rows, skin_shapes)
-                 if row.get(key) is not None and not (isinstance(row[key], float) and math.isnan(row[key]))]
+        pairs = [
+            (row[key], metric_weight(key, row, skin))
+            for row, skin in zip(rows, skin_shapes)
+            if row.get(key) is not None and not (isinstance(row[key], float) and math.isnan(row[key]))
+        ]
         total = sum(w for _, w in pairs)
         out[key] = math.fsum(v * w for v, w in pairs) / total if total else None
     return out

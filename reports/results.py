@@ -23,6 +23,7 @@ shapes of each category (a quick check; the report says so). `report` writes doc
 (`results_markdown.py`) and draws the gallery: `GALLERY_SHAPES` real test meshes, rigged by the
 model as `rig` rigs them (`rig_lightning.rig_mesh`), beside their ground truth.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -107,23 +108,47 @@ def evaluate_all(args) -> None:
                 print(f"{name} / {category}: {entry['shapes']} shapes")
                 out = Path(folder) / name / category
                 try:
-                    evaluate(entry["shards"], out, model=str(model_path), samples=samples, seed=EVAL_SEED, gallery=0)
+                    evaluate(
+                        entry["shards"],
+                        out,
+                        model=str(model_path),
+                        samples=samples,
+                        seed=EVAL_SEED,
+                        gallery=0,
+                    )
                     report = json.loads((out / "metrics.json").read_text())
                     methods = {"model": {k: v for k, v in report.items() if k not in ("settings", "skipped")}}
-                    methods |= score_baselines(entry["shards"], network.config.num_points,
-                                               network.config.max_joints, EVAL_SEED, blender)
+                    methods |= score_baselines(
+                        entry["shards"],
+                        network.config.num_points,
+                        network.config.max_joints,
+                        EVAL_SEED,
+                        blender,
+                    )
                 except (DataError, ValueError) as error:  # one category's bad data: reported, the rest go on
                     sets[name]["unreadable"].append(f"{category}: not scored ({error})")
                     continue
                 sets[name]["categories"][category] = {
-                    "shapes": entry["shapes"], "skin_shapes": entry["skin_shapes"], "packages": entry["packages"],
-                    "skipped": report["skipped"], "methods": methods}
-                sets[name]["settings"] = {k: v for k, v in report["settings"].items() if k not in ("model", "data")}
+                    "shapes": entry["shapes"],
+                    "skin_shapes": entry["skin_shapes"],
+                    "packages": entry["packages"],
+                    "skipped": report["skipped"],
+                    "methods": methods,
+                }
+                sets[name]["settings"] = {
+                    k: v for k, v in report["settings"].items() if k not in ("model", "data")
+                }
             if not sets[name]["categories"]:
-                print(f"{name}: no category could be scored; left out of the report:", *sets.pop(name)["unreadable"])
+                print(
+                    f"{name}: no category could be scored; left out of the report:",
+                    *sets.pop(name)["unreadable"],
+                )
                 continue
             sets[name]["all"] = pool(sets[name]["categories"])
-    scores = {"provenance": provenance(args, model_path, network, blender, time.time() - started), "sets": sets}
+    scores = {
+        "provenance": provenance(args, model_path, network, blender, time.time() - started),
+        "sets": sets,
+    }
     Path(args.scores).parent.mkdir(parents=True, exist_ok=True)
     Path(args.scores).write_text(json.dumps(scores, indent=2) + "\n")
     print(f"scores -> {args.scores}")
@@ -134,7 +159,9 @@ def pool(categories: dict) -> dict:
     entries = list(categories.values())
     methods = {name for entry in entries for name in entry["methods"]}
     skin = [entry["skin_shapes"] for entry in entries]
-    out = {name: pooled([entry["methods"].get(name, {}) for entry in entries], skin) for name in sorted(methods)}
+    out = {
+        name: pooled([entry["methods"].get(name, {}) for entry in entries], skin) for name in sorted(methods)
+    }
     heat = [entry["methods"].get("bone_heat", {}) for entry in entries]
     out["bone_heat"]["failed"] = [message for row in heat for message in row.get("failed", [])]
     reasons = {row["not_measured"] for row in heat if "not_measured" in row}
@@ -150,7 +177,11 @@ def write_report(args) -> None:
         raise SystemExit(f"no {path}: run `python reports/results.py evaluate` first")
     scores = json.loads(path.read_text())
     gallery = Path(args.gallery)
-    shown = draw_gallery(scores["provenance"]["model"]["path"], Path(args.real), gallery) if _exists(args.real) else []
+    shown = (
+        draw_gallery(scores["provenance"]["model"]["path"], Path(args.real), gallery)
+        if _exists(args.real)
+        else []
+    )
     doc = Path(args.doc)
     doc.write_text(results_markdown(scores, os.path.relpath(gallery, doc.parent) if shown else None, shown))
     print(f"report -> {doc}")
@@ -168,12 +199,15 @@ def provenance(args, model_path: Path, network, blender: str | None, seconds: fl
         "date": datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
         "command": " ".join(["python reports/results.py", *args.argv]),
         "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, torch {torch.__version__}, "
-                   f"load average {os.getloadavg()[0]:.1f} at the end",
+        f"load average {os.getloadavg()[0]:.1f} at the end",
         "seconds": round(seconds),
         "limit": args.limit,
-        "model": {"path": display_path(model_path), "sha256": sha256(weights)[:16],
-                  "config": dataclasses.asdict(network.config),
-                  "generation": dataclasses.asdict(generation_of(network))},
+        "model": {
+            "path": display_path(model_path),
+            "sha256": sha256(weights)[:16],
+            "config": dataclasses.asdict(network.config),
+            "generation": dataclasses.asdict(generation_of(network)),
+        },
         "data": {name: data_summary(spec) for name, spec in test_sets(args).items() if _exists(spec)},
         "bone_heat": blender and _bpy_version(blender),
     }
@@ -195,7 +229,9 @@ def draw_gallery(model: str, real: Path, path: Path) -> list[str]:
     from webdataset.tariterators import tarfile_samples
 
     network = load_model(str(ROOT / model) if not Path(model).is_absolute() else model)
-    assets = [decode_sample(s) for s in tarfile_samples({"url": u} for u in resolve_datasets(str(real), "test")[0])]
+    assets = [
+        decode_sample(s) for s in tarfile_samples({"url": u} for u in resolve_datasets(str(real), "test")[0])
+    ]
     by_category: dict[str, list] = {}
     for asset in assets:
         by_category.setdefault(asset.category, []).append(asset)
@@ -209,9 +245,12 @@ def draw_gallery(model: str, real: Path, path: Path) -> list[str]:
         for asset in chosen:
             rig = rig_mesh(asset.vertices, asset.faces, model=network, seed=EVAL_SEED)
             clouds.append(asset.vertices[:: max(1, len(asset.vertices) // GALLERY_VERTICES)])
-            skeletons.append({"model": (rig.joints, rig.parents),
-                              "ground truth": (asset.rig.joints, asset.rig.parents)})
-            titles.append(f"{asset.category}: {Path(asset.source).stem} ({len(rig.joints)} / {asset.rig.num_joints} joints)")
+            skeletons.append(
+                {"model": (rig.joints, rig.parents), "ground truth": (asset.rig.joints, asset.rig.parents)}
+            )
+            titles.append(
+                f"{asset.category}: {Path(asset.source).stem} ({len(rig.joints)} / {asset.rig.num_joints} joints)"
+            )
     path.parent.mkdir(parents=True, exist_ok=True)
     figure_to_png(skeleton_figure(clouds, skeletons, titles=titles), path, dpi=60)
     return titles
@@ -220,19 +259,33 @@ def draw_gallery(model: str, real: Path, path: Path) -> list[str]:
 def git_commit() -> str:
     """HEAD's short hash, marked when the working tree has uncommitted changes."""
     try:
-        head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True,
-                              text=True, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=ROOT,
-                               capture_output=True, text=True, check=True).stdout.strip()
+        head = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True, check=True
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"],
+            cwd=ROOT,
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout.strip()
     except (OSError, subprocess.CalledProcessError):
         return "unknown (not a git checkout)"
     return f"{head} (with uncommitted changes)" if dirty else head
 
 
 def _bpy_version(python: str) -> str:
-    done = subprocess.run([python, "-c", "import bpy, os, sys; print(bpy.app.version_string); sys.stdout.flush(); "
-                           "os._exit(0)"], capture_output=True, text=True, check=False)
-    return f"bpy {done.stdout.strip().splitlines()[-1]}" if done.returncode == 0 and done.stdout.strip() else "bpy ?"
+    done = subprocess.run(
+        [python, "-c", "import bpy, os, sys; print(bpy.app.version_string); sys.stdout.flush(); os._exit(0)"],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    return (
+        f"bpy {done.stdout.strip().splitlines()[-1]}"
+        if done.returncode == 0 and done.stdout.strip()
+        else "bpy ?"
+    )
 
 
 def sha256(path: Path) -> str:
@@ -263,18 +316,32 @@ def run_all(args) -> None:
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     commands = parser.add_subparsers(dest="command", required=True)
-    for name, step in (("data", make_data), ("evaluate", evaluate_all), ("report", write_report), ("all", run_all)):
+    for name, step in (
+        ("data", make_data),
+        ("evaluate", evaluate_all),
+        ("report", write_report),
+        ("all", run_all),
+    ):
         command = commands.add_parser(name)
         command.set_defaults(step=step)
         command.add_argument("--synthetic", default=str(SYNTHETIC), help="the synthetic test set's folder")
         command.add_argument("--real", default=str(REAL), help="the real test set's folder (its test split)")
-        command.add_argument("--scores", default=str(SCORES), help="the scores file evaluate writes, report reads")
+        command.add_argument(
+            "--scores", default=str(SCORES), help="the scores file evaluate writes, report reads"
+        )
         command.add_argument("--doc", default=str(DOC), help="the report written")
         command.add_argument("--gallery", default=str(GALLERY), help="the gallery picture drawn")
-        command.add_argument("--model", default=None, help="an exported model folder or a .ckpt (default: shipped)")
-        command.add_argument("--blender-python", default=None,
-                             help="an interpreter with bpy, for the bone-heat baseline (default: this one, if it has bpy)")
-        command.add_argument("--limit", type=int, default=None, help="score only the first N shapes of each category")
+        command.add_argument(
+            "--model", default=None, help="an exported model folder or a .ckpt (default: shipped)"
+        )
+        command.add_argument(
+            "--blender-python",
+            default=None,
+            help="an interpreter with bpy, for the bone-heat baseline (default: this one, if it has bpy)",
+        )
+        command.add_argument(
+            "--limit", type=int, default=None, help="score only the first N shapes of each category"
+        )
     args = parser.parse_args(argv)
     args.argv = sys.argv[1:] if argv is None else argv  # the command line the provenance records
     args.step(args)

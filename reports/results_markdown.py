@@ -1,4 +1,5 @@
 """docs/RESULTS.md from results/report/scores.json (what `reports/results.py evaluate` wrote)."""
+
 from __future__ import annotations
 
 import math
@@ -17,8 +18,16 @@ TARGETS = (
     ("connectivity_accuracy", "connectivity accuracy (GT joints)", True, {"synthetic": 0.95}),
     ("skin_avg_l1", "skinning avg L1 (GT skeleton)", False, {"synthetic": 0.40, "real": 0.60}),
 )
-COLUMNS = (("iou", "IoU"), ("precision", "prec."), ("recall", "rec."), ("cd_j2j", "CD-J2J"), ("cd_j2b", "CD-J2B"),
-           ("cd_b2b", "CD-B2B"), ("connectivity_accuracy", "conn. acc."), ("skin_avg_l1", "skin avg L1"))
+COLUMNS = (
+    ("iou", "IoU"),
+    ("precision", "prec."),
+    ("recall", "rec."),
+    ("cd_j2j", "CD-J2J"),
+    ("cd_j2b", "CD-J2B"),
+    ("cd_b2b", "CD-B2B"),
+    ("connectivity_accuracy", "conn. acc."),
+    ("skin_avg_l1", "skin avg L1"),
+)
 METHODS = {  # name in scores.json -> the row's label
     "model": "**model**",
     "random": "random surface points, random tree",
@@ -27,12 +36,16 @@ METHODS = {  # name in scores.json -> the row's label
     "bone_heat": "Blender bone heat (skinning)",
 }
 SETS = {
-    "synthetic": ("Synthetic held-out shapes",
-                  "`rig-data synth --num 200 --seed 99`, all three splits: no training run uses seed 99, and "
-                  "an asset is drawn from the generator seeded by (seed, index), so none is a training shape."),
-    "real": ("Real test assets",
-             "the test split of `data/real` (`rig-data packages`, docs/converting.md): split by source "
-             "package, so no test asset comes from a package the model could have trained on."),
+    "synthetic": (
+        "Synthetic held-out shapes",
+        "`rig-data synth --num 200 --seed 99`, all three splits: no training run uses seed 99, and "
+        "an asset is drawn from the generator seeded by (seed, index), so none is a training shape.",
+    ),
+    "real": (
+        "Real test assets",
+        "the test split of `data/real` (`rig-data packages`, docs/converting.md): split by source "
+        "package, so no test asset comes from a package the model could have trained on.",
+    ),
 }
 
 
@@ -47,7 +60,11 @@ def _settings(values: dict) -> str:
 
 
 def _table(header: list[str], rows: list[list[str]]) -> list[str]:
-    return ["| " + " | ".join(header) + " |", "|" + "---|" * len(header), *("| " + " | ".join(r) + " |" for r in rows)]
+    return [
+        "| " + " | ".join(header) + " |",
+        "|" + "---|" * len(header),
+        *("| " + " | ".join(r) + " |" for r in rows),
+    ]
 
 
 def _met(value, target: float, higher: bool) -> str:
@@ -63,25 +80,38 @@ def target_rows(sets: dict) -> list[list[str]]:
         cells = [label]
         for name, data in sets.items():
             value, target = data["all"]["methods"]["model"].get(key), targets.get(name)
-            cells += [_number(value), "-" if target is None else f"{'>=' if higher else '<='} {target}",
-                      "-" if target is None else _met(value, target, higher)]
+            cells += [
+                _number(value),
+                "-" if target is None else f"{'>=' if higher else '<='} {target}",
+                "-" if target is None else _met(value, target, higher),
+            ]
         rows.append(cells)
     return rows
 
 
 def baseline_rows(sets: dict) -> list[list[str]]:
     """Whether the model beats each baseline on its own metric, on every whole set."""
-    checks = (("random", "iou", True), ("random", "cd_j2j", False), ("random", "connectivity_accuracy", True),
-              ("spanning_tree", "connectivity_accuracy", True), ("nearest_bone", "skin_avg_l1", False),
-              ("bone_heat", "skin_avg_l1", False))
+    checks = (
+        ("random", "iou", True),
+        ("random", "cd_j2j", False),
+        ("random", "connectivity_accuracy", True),
+        ("spanning_tree", "connectivity_accuracy", True),
+        ("nearest_bone", "skin_avg_l1", False),
+        ("bone_heat", "skin_avg_l1", False),
+    )
     rows = []
     for method, key, higher in checks:
         cells = [f"{dict(COLUMNS)[key]}: model against {METHODS[method]}"]
         for data in sets.values():
             methods = data["all"]["methods"]
             model, baseline = methods["model"].get(key), methods.get(method, {}).get(key)
-            better = "-" if model is None or baseline is None else "yes" if (
-                model > baseline if higher else model < baseline) else "no"
+            better = (
+                "-"
+                if model is None or baseline is None
+                else "yes"
+                if (model > baseline if higher else model < baseline)
+                else "no"
+            )
             cells += [f"{_number(model)} / {_number(baseline)}", better]
         rows.append(cells)
     return rows
@@ -107,21 +137,50 @@ def model_notes(data: dict) -> list[str]:
     for name, entry in [*data["categories"].items(), ("all", data["all"])]:
         model, heat = entry["methods"]["model"], entry["methods"].get("bone_heat", {})
         unweighted = heat.get("num_unweighted_vertices")
-        share = (f"{int(unweighted)} of {int(heat['num_vertices'])} ({unweighted / heat['num_vertices']:.1%})"
-                 if unweighted is not None and heat.get("num_vertices") else "-")
-        rows.append([name, str(int(model.get("num_invalid") or 0)), _number(model.get("predicted_joints")),
-                     _number(model.get("joint_count_error")), _number(model.get("edit_distance")), share])
-    lines = _table(["category", "no joint", "model joints", "abs(joints - GT)", "tree edit dist.",
-                    "bone heat: unweighted vertices"], rows)
+        share = (
+            f"{int(unweighted)} of {int(heat['num_vertices'])} ({unweighted / heat['num_vertices']:.1%})"
+            if unweighted is not None and heat.get("num_vertices")
+            else "-"
+        )
+        rows.append(
+            [
+                name,
+                str(int(model.get("num_invalid") or 0)),
+                _number(model.get("predicted_joints")),
+                _number(model.get("joint_count_error")),
+                _number(model.get("edit_distance")),
+                share,
+            ]
+        )
+    lines = _table(
+        [
+            "category",
+            "no joint",
+            "model joints",
+            "abs(joints - GT)",
+            "tree edit dist.",
+            "bone heat: unweighted vertices",
+        ],
+        rows,
+    )
     failed = data["all"]["methods"].get("bone_heat", {}).get("failed") or []
     if failed:
-        lines += ["", f"Bone heat could not rig {len(failed)} shape(s), scored with every vertex unweighted: "
-                  + "; ".join(failed) + "."]
+        lines += [
+            "",
+            f"Bone heat could not rig {len(failed)} shape(s), scored with every vertex unweighted: "
+            + "; ".join(failed)
+            + ".",
+        ]
     if data.get("unreadable"):
         lines += ["", "Unreadable samples, not scored: " + "; ".join(data["unreadable"]) + "."]
     skipped = {k: v for entry in data["categories"].values() for k, v in entry.get("skipped", {}).items()}
     if skipped:
-        lines += ["", "Samples `evaluate` skipped: " + ", ".join(f"{n} {reason}" for reason, n in skipped.items()) + "."]
+        lines += [
+            "",
+            "Samples `evaluate` skipped: "
+            + ", ".join(f"{n} {reason}" for reason, n in skipped.items())
+            + ".",
+        ]
     return lines
 
 
@@ -133,10 +192,14 @@ def set_section(name: str, data: dict) -> list[str]:
             packages[package] = packages.get(package, 0) + count
     sources = ", ".join(f"{package} ({count})" for package, count in sorted(packages.items()))
     return [
-        f"## {title}", "",
-        f"{data['all']['shapes']} shapes from `{data['data']}`: {origin} Sources: {sources}.", "",
-        *category_table(data), "",
-        *model_notes(data), "",
+        f"## {title}",
+        "",
+        f"{data['all']['shapes']} shapes from `{data['data']}`: {origin} Sources: {sources}.",
+        "",
+        *category_table(data),
+        "",
+        *model_notes(data),
+        "",
     ]
 
 
@@ -149,7 +212,8 @@ def results_markdown(scores: dict, gallery: str | None, gallery_titles: list[str
     settings = next(iter(sets.values()))["settings"] if sets else {}
     limit = source.get("limit")
     lines = [
-        "# Results", "",
+        "# Results",
+        "",
         "<!-- written by `python reports/results.py report` from results/report/scores.json; do not edit by hand -->",
         "",
         f"The model `{model['path']}` (weights sha256 {model['sha256']}...: {config['depth']} layers of width "
@@ -157,25 +221,31 @@ def results_markdown(scores: dict, gallery: str | None, gallery_titles: list[str
         f"pointer {'on' if config.get('joint_pointer') else 'off'}) against simple baselines, on synthetic "
         "held-out shapes and on real rigged assets, by category. "
         f"Scored at commit {source['commit']} on {source['date']} ({source['machine']}; {source['seconds']} s) by "
-        f"`{source['command']}`; every number below comes from that run (results/report/scores.json).", "",
+        f"`{source['command']}`; every number below comes from that run (results/report/scores.json).",
+        "",
     ]
     if limit:
-        lines += [f"**A quick check, not the report**: only the first {limit} shapes of each category were "
-                  "scored (`--limit`).", ""]
+        lines += [
+            f"**A quick check, not the report**: only the first {limit} shapes of each category were "
+            "scored (`--limit`).",
+            "",
+        ]
     lines += [
         f"How the model rigs: best of {settings.get('samples', '?')} skeletons per shape by the model's own score, "
         f"as `rig` keeps, at temperature {settings.get('temperature', '?')} (joint pointer "
         f"{settings.get('pointer_temperature') if settings.get('pointer_temperature') is not None else 'the same'}), "
         f"{settings.get('sampling_steps', '?')} diffusion sampling steps per joint, seed {settings.get('seed', '?')} "
         f"(the model's generation settings: {_settings(generation)}). Everything is `rig-lightning evaluate` on one shard per "
-        "category; the baselines are scored on the same examples by the same metric classes.", "",
+        "category; the baselines are scored on the same examples by the same metric classes.",
+        "",
         "Metrics (docs/metrics.md): frame of longest bounding-box side 1, distances unscaled (papers print them "
         "x 100). IoU, precision and recall match joints within each GT joint's feature size; CD-J2J, CD-J2B and "
         "CD-B2B are chamfer distances between joints and bones. Connectivity accuracy is scored on the GT joints "
         "(the model, or a baseline, only chooses each joint's parent); skin avg L1 is the mean per-vertex L1 "
         "error of the weights over the GT skeleton on the asset's own mesh vertices (predictions sparsified at "
         "0.5 x a vertex's largest weight). The **all** rows average over all shapes of the set (each category "
-        "weighted by its shapes).", "",
+        "weighted by its shapes).",
+        "",
         "Baselines: *random surface points* are as many of the shape's input points as it has GT joints, joined "
         "by a random tree (each joint's parent drawn among the joints before it); its connectivity column is "
         "that random tree over the GT joints. The *minimum spanning tree* joins the GT joints by least total "
@@ -184,24 +254,34 @@ def results_markdown(scores: dict, gallery: str | None, gallery_titles: list[str
         "there). *Bone heat* is Blender's automatic weights (`parent_set(type='ARMATURE_AUTO')`, "
         f"{source.get('bone_heat') or 'bpy not installed'}) on the GT skeleton, one Blender bone per GT bone plus "
         "one past each leaf joint; vertices it leaves unweighted count as wholly wrong (L1 1) and are listed "
-        "below.", "",
-        "## The model against the targets and the baselines", "",
+        "below.",
+        "",
+        "## The model against the targets and the baselines",
+        "",
         "Targets: on synthetic shapes, about the paper's figures for its method (DOI 10.1145/3731149: IoU "
         "0.77, CD-J2J 0.034, connectivity accuracy 0.965) and a skinning L1 below its 0.43, so that a model "
         "meeting them rigs as well as the method it implements; on real assets, what a model trained on "
-        "few real rigs must reach to be useful (IoU 0.45, CD-J2J 0.06, skinning L1 0.60).", "",
-        *_table(["metric", *(c for name in sets for c in (name, "target", "met"))], target_rows(sets)), "",
-        *_table(["check", *(c for name in sets for c in (f"{name}: model / baseline", "beaten"))],
-                baseline_rows(sets)), "",
+        "few real rigs must reach to be useful (IoU 0.45, CD-J2J 0.06, skinning L1 0.60).",
+        "",
+        *_table(["metric", *(c for name in sets for c in (name, "target", "met"))], target_rows(sets)),
+        "",
+        *_table(
+            ["check", *(c for name in sets for c in (f"{name}: model / baseline", "beaten"))],
+            baseline_rows(sets),
+        ),
+        "",
     ]
     for name, data in sets.items():
         lines += set_section(name, data)
     if gallery:
         lines += [
-            "## Gallery", "",
+            "## Gallery",
+            "",
             f"{len(gallery_titles)} real test meshes rigged by the model as `rig` rigs them (`rig_lightning.rig_mesh`, "
             "seed 0), the model's skeleton red, the ground truth green, over the mesh's vertices (title: "
-            "model joints / GT joints): " + "; ".join(gallery_titles) + ".", "",
-            f"![real meshes rigged by the model]({gallery})", "",
+            "model joints / GT joints): " + "; ".join(gallery_titles) + ".",
+            "",
+            f"![real meshes rigged by the model]({gallery})",
+            "",
         ]
     return "\n".join(lines) + "\n"

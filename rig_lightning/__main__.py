@@ -10,6 +10,7 @@
 
 A bad input or setting ends the command with one line on stderr naming it (exit code 2).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -40,9 +41,12 @@ USAGE_ERROR = 2
 
 def overview() -> str:
     """`rig-lightning --help`: the subcommands, one line each."""
-    parser = argparse.ArgumentParser(prog="rig-lightning", description="Template-free auto-rigging "
-                                     "(RigAnything, DOI 10.1145/3731149). `rig-lightning SUBCOMMAND --help` "
-                                     "lists a subcommand's options.")
+    parser = argparse.ArgumentParser(
+        prog="rig-lightning",
+        description="Template-free auto-rigging "
+        "(RigAnything, DOI 10.1145/3731149). `rig-lightning SUBCOMMAND --help` "
+        "lists a subcommand's options.",
+    )
     commands = parser.add_subparsers(title="subcommands", metavar="SUBCOMMAND")
     for name, summary in COMMANDS.items():
         commands.add_parser(name, help=summary)
@@ -57,11 +61,15 @@ def command_parser(name: str, function):
     doc = parse(inspect.getdoc(function) or "")
     helps = {param.arg_name: param.description for param in doc.params}
     hints = typing.get_type_hints(function)
-    flags = {param.name: param for param in inspect.signature(function).parameters.values()
-             if hints[param.name] is bool}  # a flag without a value, as users type it
+    flags = {
+        param.name: param
+        for param in inspect.signature(function).parameters.values()
+        if hints[param.name] is bool
+    }  # a flag without a value, as users type it
     positional = POSITIONAL.get(name)
-    parser = ArgumentParser(prog=f"rig-lightning {name}", description=doc.short_description,
-                            exit_on_error=False)
+    parser = ArgumentParser(
+        prog=f"rig-lightning {name}", description=doc.short_description, exit_on_error=False
+    )
     parser.add_argument("--config", action=ActionConfigFile, help="a YAML file of these options")
     parser.add_function_arguments(function, skip={*flags, positional} - {None}, fail_untyped=True)
     for flag, param in flags.items():

@@ -8,6 +8,7 @@
 to the model input frame, the best of `samples` generated skeletons, skin weights for every
 vertex, and the joints moved back to the mesh's own units and placement.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -15,12 +16,12 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from rig_lightning.model_files import generation_of, resolve_model_path
-from rig_lightning.model_files import load_model as load_model_file
+from rig_lightning.inference import RigOptions, generate_skeleton, skin_mesh
 from rig_lightning.io.mesh import check_mesh
 from rig_lightning.model import RigAnything
+from rig_lightning.model_files import generation_of, resolve_model_path
+from rig_lightning.model_files import load_model as load_model_file
 from rig_lightning.rig import Frame
-from rig_lightning.inference import RigOptions, generate_skeleton, skin_mesh
 
 
 @dataclass
@@ -47,9 +48,17 @@ def load_model(path: str | None = None) -> RigAnything:
     return load_model_file(resolve_model_path(path))
 
 
-def rig_mesh(vertices, faces, *, model: RigAnything | str | None = None, samples: int | None = None,
-             seed: int = 0, max_joints: int | None = None, temperature: float | None = None,
-             pointer_temperature: float | None = None) -> MeshRig:
+def rig_mesh(
+    vertices,
+    faces,
+    *,
+    model: RigAnything | str | None = None,
+    samples: int | None = None,
+    seed: int = 0,
+    max_joints: int | None = None,
+    temperature: float | None = None,
+    pointer_temperature: float | None = None,
+) -> MeshRig:
     """Rig a triangle mesh: (V, 3) vertices and (F, 3) vertex indices (numpy arrays, lists or
     anything array-like, in any units). `model`: a loaded network, a path as for `load_model`,
     or None (the shipped model). `samples` skeletons are generated and the best-scored is kept;
@@ -61,11 +70,17 @@ def rig_mesh(vertices, faces, *, model: RigAnything | str | None = None, samples
     faces = np.asarray(faces, np.int64)
     check_mesh(vertices, faces, "mesh")
     network = model if isinstance(model, RigAnything) else load_model(model)
-    generation = generation_of(network).overridden(temperature, pointer_temperature, samples, RigOptions.samples)
+    generation = generation_of(network).overridden(
+        temperature, pointer_temperature, samples, RigOptions.samples
+    )
     limit = network.config.max_joints
-    options = RigOptions(samples=generation.num_samples, seed=seed, temperature=generation.temperature,
-                         pointer_temperature=generation.pointer_temperature,
-                         max_joints=limit if max_joints is None else max_joints)
+    options = RigOptions(
+        samples=generation.num_samples,
+        seed=seed,
+        temperature=generation.temperature,
+        pointer_temperature=generation.pointer_temperature,
+        max_joints=limit if max_joints is None else max_joints,
+    )
     temperatures = [t for t in (options.temperature, options.pointer_temperature) if t is not None]
     if options.samples < 1 or options.max_joints < 1 or min(temperatures) < 0:
         raise ValueError(f"need samples >= 1, max_joints >= 1 and temperatures >= 0; got {options}")

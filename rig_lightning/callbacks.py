@@ -1,5 +1,6 @@
 """The callbacks of the runs: the validation summary line, the skipped-data counts, and the writer
 of `rig-lightning predict`."""
+
 from __future__ import annotations
 
 import json
@@ -37,8 +38,10 @@ class PrintValidationMetrics(L.Callback):
             return
         metrics = trainer.callback_metrics
         shown = [f"{label} {float(metrics[key]):.4f}" for key, label in SHOWN if key in metrics]
-        print(f"[validation] epoch {trainer.current_epoch} step {trainer.global_step}: " + ", ".join(shown),
-              flush=True)
+        print(
+            f"[validation] epoch {trainer.current_epoch} step {trainer.global_step}: " + ", ".join(shown),
+            flush=True,
+        )
 
 
 class SkipReport(L.Callback):
@@ -87,10 +90,18 @@ class RigWriter(BasePredictionWriter):
         self.entries = []
         self.folder(trainer).mkdir(parents=True, exist_ok=True)
 
-    def write_on_batch_end(self, trainer: L.Trainer, pl_module: L.LightningModule, prediction: list[dict],
-                           batch_indices, batch: dict, batch_idx: int, dataloader_idx: int) -> None:
-        from rig_lightning.rig import Rig
+    def write_on_batch_end(
+        self,
+        trainer: L.Trainer,
+        pl_module: L.LightningModule,
+        prediction: list[dict],
+        batch_indices,
+        batch: dict,
+        batch_idx: int,
+        dataloader_idx: int,
+    ) -> None:
         from rig_lightning.inference import write_outputs
+        from rig_lightning.rig import Rig
         from rig_lightning.rig_command import describe_error
 
         out = self.folder(trainer)
@@ -99,8 +110,9 @@ class RigWriter(BasePredictionWriter):
             entry = {"key": item["key"], "joints": len(item["parents"])}
             try:
                 rig = Rig(item["joints"], item["parents"], weights=item["weights"])
-                entry["outputs"] = write_outputs(out, name, item["vertices"], item["faces"], rig,
-                                                 item["vertex_normals"])
+                entry["outputs"] = write_outputs(
+                    out, name, item["vertices"], item["faces"], rig, item["vertex_normals"]
+                )
             except Exception as error:  # noqa: BLE001 - a failing asset is recorded, the others written
                 entry["error"] = describe_error(Path(item["key"]), error)
                 print(f"rig-lightning predict: {entry['error']}", file=sys.stderr)
@@ -109,5 +121,7 @@ class RigWriter(BasePredictionWriter):
     def on_predict_epoch_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
         written = sum("error" not in entry for entry in self.entries)
         summary = {"written": written, "failed": len(self.entries) - written, "assets": self.entries}
-        name = "predictions.json" if trainer.world_size == 1 else f"predictions_rank{trainer.global_rank}.json"
+        name = (
+            "predictions.json" if trainer.world_size == 1 else f"predictions_rank{trainer.global_rank}.json"
+        )
         (self.folder(trainer) / name).write_text(json.dumps(summary, indent=2) + "\n")

@@ -20,6 +20,7 @@ Added to plain LightningCLI:
 - `predict` keeps no predictions in memory unless `--return_predictions=true`: the configs'
   `callbacks.RigWriter` writes them batch by batch.
 """
+
 from __future__ import annotations
 
 import os
@@ -39,9 +40,13 @@ from rig_lightning.preemption import RunSignals
 from rig_lightning.training import RigLightningModule, check_loss_weights, schedule_of
 
 # where each entry of `training.schedule_of` is set on the command line
-SCHEDULE_FLAGS = {"max_steps": "trainer.max_steps", "max_epochs": "trainer.max_epochs",
-                  "max_time": "trainer.max_time", "warmup_steps": "model.warmup_steps",
-                  "min_lr_ratio": "model.min_lr_ratio"}
+SCHEDULE_FLAGS = {
+    "max_steps": "trainer.max_steps",
+    "max_epochs": "trainer.max_epochs",
+    "max_time": "trainer.max_time",
+    "warmup_steps": "model.warmup_steps",
+    "min_lr_ratio": "model.min_lr_ratio",
+}
 
 
 def _flag(key: str, value) -> str:
@@ -61,10 +66,13 @@ class RigLightningCLI(LightningCLI):
         parser.link_arguments("model.network.max_joints", "data.max_joints")
         parser.link_arguments("model.network.num_points", "data.num_points")
         parser.add_argument(
-            "--change_budget", type=bool, default=False,
+            "--change_budget",
+            type=bool,
+            default=False,
             help="fit --ckpt_path: go on with this command's max_steps, max_epochs, max_time, warmup_steps "
-                 "and min_lr_ratio where they differ from the checkpoint's (the learning rate then follows "
-                 "the new schedule from the resumed step); without it such a resume is refused")
+            "and min_lr_ratio where they differ from the checkpoint's (the learning rate then follows "
+            "the new schedule from the resumed step); without it such a resume is refused",
+        )
 
     def before_instantiate_classes(self) -> None:
         """Check that the data the subcommand reads exists (URLs and `pipe:` commands pass) and
@@ -105,8 +113,11 @@ class RigLightningCLI(LightningCLI):
             warnings.simplefilter("ignore")  # Lightning warns itself when it resolves the path again
             try:  # None: the fit starts afresh
                 path = self.trainer._checkpoint_connector._parse_ckpt_path(
-                    TrainerFn.FITTING, self._get(self.config, "ckpt_path"), model_provided=True,
-                    model_connected=False)
+                    TrainerFn.FITTING,
+                    self._get(self.config, "ckpt_path"),
+                    model_provided=True,
+                    model_connected=False,
+                )
             except ValueError:
                 return  # e.g. --ckpt_path hpc without an hpc checkpoint: Lightning's own error follows
         if path is None:
@@ -116,7 +127,8 @@ class RigLightningCLI(LightningCLI):
                     f"{', '.join(map(str, used[:3]))}{' ...' if len(used) > 3 else ''}: this run folder "
                     "already holds the checkpoints of a run, which a new fit would replace. Resume that run "
                     "with --ckpt_path last, or start a new one in another folder with "
-                    "--trainer.default_root_dir=PATH")
+                    "--trainer.default_root_dir=PATH"
+                )
             return
         try:
             checkpoint = torch.load(path, map_location="cpu", mmap=True, weights_only=False)
@@ -133,7 +145,8 @@ class RigLightningCLI(LightningCLI):
                 f"{' '.join(_flag(key, saved.get(key)) for key in changed)}; this command has "
                 f"{' '.join(_flag(key, now[key]) for key in changed)}. To resume it as it was, add the "
                 f"former; to go on with this command's values on purpose, add --change_budget=true (the "
-                f"learning rate then follows their schedule from step {checkpoint.get('global_step', '?')} on)")
+                f"learning rate then follows their schedule from step {checkpoint.get('global_step', '?')} on)"
+            )
 
     def _checkpoints_in_run_folder(self) -> list[Path]:
         """Checkpoint files where this fit would write its own: the ModelCheckpoint folders and the

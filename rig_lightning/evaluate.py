@@ -16,6 +16,7 @@ Outputs: `metrics.json` (the averages, settings and skip counts), `metrics.md` (
 `gallery.png` (predicted vs ground-truth skeletons of the first shapes). Everything is in the
 metric frame (the shards' frame), unscaled (papers print distances times 100).
 """
+
 from __future__ import annotations
 
 import json
@@ -29,10 +30,10 @@ import torch
 from torchmetrics import MeanMetric
 
 from rig_lightning.data import DataError, EvalStream, ExampleConfig, resolve_datasets
-from rig_lightning.model_files import ModelError, generation_of, load_model, resolve_model_path
+from rig_lightning.inference import skin_vertices, vertex_normals
 from rig_lightning.metrics import ConnectivityMetrics, SkeletonMetrics, SkinningMetrics
 from rig_lightning.model import RigAnything, Skeleton
-from rig_lightning.inference import skin_vertices, vertex_normals
+from rig_lightning.model_files import ModelError, generation_of, load_model, resolve_model_path
 from rig_lightning.training import unpad
 from rig_lightning.viz import figure_to_png, skeleton_figure
 
@@ -89,15 +90,26 @@ class Evaluation:
         points, normals = batch["points"], batch["normals"]
         predicted = self.update_skeletons(batch, generator)
         gt_joints, gt_parents = zip(*(unpad(batch, i)[:2] for i in range(len(points))))
-        self.connectivity.update(model.predict_parents(points, normals, list(gt_joints)), gt_joints, gt_parents)
+        self.connectivity.update(
+            model.predict_parents(points, normals, list(gt_joints)), gt_joints, gt_parents
+        )
         weights = [
-            skin_vertices(model, points[i], normals[i], Skeleton(gt_joints[i], gt_parents[i]), vertices,
-                          vertex_normals(vertices.numpy(), faces.numpy()), influences=None)
+            skin_vertices(
+                model,
+                points[i],
+                normals[i],
+                Skeleton(gt_joints[i], gt_parents[i]),
+                vertices,
+                vertex_normals(vertices.numpy(), faces.numpy()),
+                influences=None,
+            )
             for i, (vertices, faces) in enumerate(zip(batch["mesh_vertices"], batch["mesh_faces"]))
         ]
         self.skinning.update([torch.from_numpy(w) for w in weights], batch["mesh_skin"])
         for i in range(min(show, len(points))):
-            self.shown.append((batch["__key__"][i], points[i].numpy(), predicted[i], gt_joints[i], gt_parents[i]))
+            self.shown.append(
+                (batch["__key__"][i], points[i].numpy(), predicted[i], gt_joints[i], gt_parents[i])
+            )
 
     @torch.no_grad()
     def update_skeletons(self, batch: dict, generator: torch.Generator) -> list[Skeleton]:
@@ -105,16 +117,21 @@ class Evaluation:
         (no mesh needed); returns the generated skeletons."""
         model, options = self.model, self.options
         predicted = model.generate(
-            batch["points"], batch["normals"], max_joints=options.max_joints or model.config.max_joints,
-            temperature=options.temperature, pointer_temperature=options.pointer_temperature,
-            num_samples=options.samples, generator=generator,
+            batch["points"],
+            batch["normals"],
+            max_joints=options.max_joints or model.config.max_joints,
+            temperature=options.temperature,
+            pointer_temperature=options.pointer_temperature,
+            num_samples=options.samples,
+            generator=generator,
         )
         gt_joints, gt_parents, tolerance = zip(*(unpad(batch, i) for i in range(len(predicted))))
         for skeleton, joints in zip(predicted, gt_joints):
             self.predicted_joints.update(len(skeleton.joints))
             self.joint_count_error.update(abs(len(skeleton.joints) - len(joints)))
-        self.skeleton.update([s.joints for s in predicted], [s.parents for s in predicted],
-                             gt_joints, gt_parents, tolerance)
+        self.skeleton.update(
+            [s.joints for s in predicted], [s.parents for s in predicted], gt_joints, gt_parents, tolerance
+        )
         return predicted
 
     def compute(self) -> dict[str, float]:
@@ -131,8 +148,10 @@ def gallery_png(shown: list[tuple], path: Path) -> None:
     """Predicted (red) and ground-truth (green) skeletons over the points of each shown shape."""
     figure = skeleton_figure(
         [points for _, points, *_ in shown],
-        [{"predicted": (p.joints.numpy(), p.parents.numpy()), "ground truth": (j.numpy(), q.numpy())}
-         for _, _, p, j, q in shown],
+        [
+            {"predicted": (p.joints.numpy(), p.parents.numpy()), "ground truth": (j.numpy(), q.numpy())}
+            for _, _, p, j, q in shown
+        ],
         titles=[key for key, *_ in shown],
     )
     figure_to_png(figure, path)
@@ -141,12 +160,16 @@ def gallery_png(shown: list[tuple], path: Path) -> None:
 def metrics_markdown(metrics: dict, settings: dict, skipped: dict) -> str:
     """`metrics.md`: the metric table with what each value means, and the settings."""
     lines = [
-        "# Evaluation", "",
+        "# Evaluation",
+        "",
         "Metric frame (longest bounding-box side 1), distances unscaled (papers print them x 100); "
-        "definitions in docs/metrics.md.", "",
-        "| metric | value | meaning |", "|---|---|---|",
+        "definitions in docs/metrics.md.",
+        "",
+        "| metric | value | meaning |",
+        "|---|---|---|",
         *(f"| `{k}` | {_number(v)} | {DEFINITIONS.get(k, '')} |" for k, v in metrics.items()),
-        "", "Settings: " + ", ".join(f"{k} = {v}" for k, v in settings.items()) + ".",
+        "",
+        "Settings: " + ", ".join(f"{k} = {v}" for k, v in settings.items()) + ".",
     ]
     if skipped:
         lines += ["", "Skipped samples: " + ", ".join(f"{n} {reason}" for reason, n in skipped.items()) + "."]
@@ -171,10 +194,20 @@ def listed_samples(data: str, split: str) -> int | None:
     return counts.get("num_samples") if isinstance(counts, dict) else None
 
 
-def evaluate(data: str, out: str | Path, model: str | None = None, samples: int | None = None, seed: int = 0,
-             temperature: float | None = None, pointer_temperature: float | None = None,
-             max_joints: int | None = None, split: str = "test",
-             batch_size: int = 8, gallery: int = 4, skin_threshold: float = 0.5) -> int:
+def evaluate(
+    data: str,
+    out: str | Path,
+    model: str | None = None,
+    samples: int | None = None,
+    seed: int = 0,
+    temperature: float | None = None,
+    pointer_temperature: float | None = None,
+    max_joints: int | None = None,
+    split: str = "test",
+    batch_size: int = 8,
+    gallery: int = 4,
+    skin_threshold: float = 0.5,
+) -> int:
     """Score a model's generated skeletons, connectivity and skinning on every sample of DATA.
 
     Writes OUT/metrics.json, OUT/metrics.md and OUT/gallery.png.
@@ -200,13 +233,25 @@ def evaluate(data: str, out: str | Path, model: str | None = None, samples: int 
     """
     from tqdm import tqdm
 
-    if samples is not None and samples < 1 or any(t is not None and t < 0 for t in (temperature, pointer_temperature)):
+    if (
+        samples is not None
+        and samples < 1
+        or any(t is not None and t < 0 for t in (temperature, pointer_temperature))
+    ):
         raise ModelError("--samples must be at least 1, --temperature and --pointer_temperature at least 0")
     model_path = resolve_model_path(model)
     network = load_model(model_path)
-    generation = generation_of(network).overridden(temperature, pointer_temperature, samples, EvalOptions.samples)
-    options = EvalOptions(generation.num_samples, seed, generation.temperature, generation.pointer_temperature,
-                          max_joints, skin_threshold)
+    generation = generation_of(network).overridden(
+        temperature, pointer_temperature, samples, EvalOptions.samples
+    )
+    options = EvalOptions(
+        generation.num_samples,
+        seed,
+        generation.temperature,
+        generation.pointer_temperature,
+        max_joints,
+        skin_threshold,
+    )
     config = ExampleConfig(network.config.num_points, network.config.max_joints, keep_mesh=True)
     stream = EvalStream(split, resolve_datasets(data, split), config, batch_size, seed)
     evaluation = Evaluation(network, options)
@@ -224,8 +269,13 @@ def evaluate(data: str, out: str | Path, model: str | None = None, samples: int 
         raise DataError(f"{data}: no {split} sample could be evaluated (skipped: {dict(skipped) or 'none'})")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    settings = {"model": str(model_path), "data": data, "split": split, **asdict(options),
-                "sampling_steps": network.config.sampling_steps}
+    settings = {
+        "model": str(model_path),
+        "data": data,
+        "split": split,
+        **asdict(options),
+        "sampling_steps": network.config.sampling_steps,
+    }
     report = {**_json_safe(metrics), "settings": settings, "skipped": dict(skipped)}
     (out / "metrics.json").write_text(json.dumps(report, indent=2) + "\n")
     (out / "metrics.md").write_text(metrics_markdown(_json_safe(metrics), settings, dict(skipped)))

@@ -1,6 +1,7 @@
 """`rig-lightning export`: a training checkpoint -> a plain model folder (`model_files`), with
 its model card: where it came from, how it was trained and what validation measured.
 """
+
 from __future__ import annotations
 
 import csv
@@ -12,15 +13,29 @@ from typing import Literal
 
 from rig_lightning.model import RigAnything, RigAnythingConfig
 from rig_lightning.model_files import (
-    CONFIG_FILE, DTYPES, GENERATION_FILE, WEIGHTS_FILE, GenerationSettings, ModelError, checkpoint_generation,
-    network_config, network_state, plain_value, read_checkpoint, save_model,
+    CONFIG_FILE,
+    DTYPES,
+    GENERATION_FILE,
+    WEIGHTS_FILE,
+    GenerationSettings,
+    ModelError,
+    checkpoint_generation,
+    network_config,
+    network_state,
+    plain_value,
+    read_checkpoint,
+    save_model,
 )
 
 CARD_FILE = "README.md"
 
 
-def export(ckpt: str | Path, out: str | Path, overwrite: bool = False,
-           dtype: Literal["float32", "float16"] = "float32") -> int:
+def export(
+    ckpt: str | Path,
+    out: str | Path,
+    overwrite: bool = False,
+    dtype: Literal["float32", "float16"] = "float32",
+) -> int:
     """Export a training checkpoint as a plain model folder, with EMA weights when the run used them.
 
     OUT gets model.safetensors, config.json, generation.json and README.md (the model card).
@@ -50,8 +65,10 @@ def export(ckpt: str | Path, out: str | Path, overwrite: bool = False,
     generation = checkpoint_generation(checkpoint, ckpt)
     tensors = save_model(model, out, dtype, source=ckpt.name, generation=generation)
     (out / CARD_FILE).write_text(model_card(checkpoint, ckpt, config, tensors, dtype, generation))
-    print(f"exported {ckpt} (run {run_folder(ckpt)}, step {checkpoint.get('global_step', '?')}) -> {out} "
-          f"({WEIGHTS_FILE}, {CONFIG_FILE}, {GENERATION_FILE}, {CARD_FILE})")
+    print(
+        f"exported {ckpt} (run {run_folder(ckpt)}, step {checkpoint.get('global_step', '?')}) -> {out} "
+        f"({WEIGHTS_FILE}, {CONFIG_FILE}, {GENERATION_FILE}, {CARD_FILE})"
+    )
     return 0
 
 
@@ -88,21 +105,35 @@ def validation_metrics(checkpoint: dict, ckpt: Path) -> dict[str, float]:
     log = run_log(ckpt)
     if log is not None:
         with log.open(newline="") as file:
-            rows = [row for row in csv.DictReader(file) if any(row.get(k) for k in row if k.startswith("val/"))]
+            rows = [
+                row for row in csv.DictReader(file) if any(row.get(k) for k in row if k.startswith("val/"))
+            ]
         if rows:
             metrics[f"{log.name} step"] = int(rows[-1].get("step") or -1)
             metrics |= {k: float(v) for k, v in rows[-1].items() if k.startswith("val/") and v}
     return metrics
 
 
-def model_card(checkpoint: dict, ckpt: Path, config: RigAnythingConfig, tensors: dict, dtype: str,
-               generation: GenerationSettings) -> str:
+def model_card(
+    checkpoint: dict,
+    ckpt: Path,
+    config: RigAnythingConfig,
+    tensors: dict,
+    dtype: str,
+    generation: GenerationSettings,
+) -> str:
     """The README.md of an exported model: where it came from and how it was trained."""
     parameters = sum(t.numel() for t in tensors.values())
-    hparams = {k: plain_value(v) for k, v in (checkpoint.get("hyper_parameters") or {}).items()
-               if k != "network" and not k.startswith("_")}
-    data = {k: plain_value(v) for k, v in (checkpoint.get("datamodule_hyper_parameters") or {}).items()
-            if not k.startswith("_")}
+    hparams = {
+        k: plain_value(v)
+        for k, v in (checkpoint.get("hyper_parameters") or {}).items()
+        if k != "network" and not k.startswith("_")
+    }
+    data = {
+        k: plain_value(v)
+        for k, v in (checkpoint.get("datamodule_hyper_parameters") or {}).items()
+        if not k.startswith("_")
+    }
     lines = [
         "# RigAnything model (rig_lightning)",
         "",

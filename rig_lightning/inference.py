@@ -13,6 +13,7 @@ skeletons, skin weights for every vertex, and the rigged files `rig` and `predic
 - `write_outputs`: `<name>.glb` and/or `<name>.fbx`, `<name>_rig.txt` (RigNet rig_info) and
   `<name>.png` (a preview).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -63,17 +64,25 @@ def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     return np.divide(summed, length, out=np.zeros_like(summed), where=length > 0).astype(np.float32)
 
 
-def generate_skeleton(model: RigAnything, vertices: np.ndarray, faces: np.ndarray,
-                      options: RigOptions) -> tuple[Skeleton, np.ndarray, np.ndarray]:
+def generate_skeleton(
+    model: RigAnything, vertices: np.ndarray, faces: np.ndarray, options: RigOptions
+) -> tuple[Skeleton, np.ndarray, np.ndarray]:
     """Sample the surface of a mesh (model input frame) and generate the best of
     `options.samples` skeletons. Returns the skeleton, the points and their normals (L, 3)."""
     num_points = options.points or model.config.num_points
-    points, normals, _ = sample_surface(vertices, faces, None, num_points, np.random.default_rng(options.seed))
+    points, normals, _ = sample_surface(
+        vertices, faces, None, num_points, np.random.default_rng(options.seed)
+    )
     generator = torch.Generator().manual_seed(options.seed)
     (skeleton,) = model.generate(
-        torch.from_numpy(points)[None], torch.from_numpy(normals)[None],
-        max_joints=options.max_joints, min_joints=options.min_joints, temperature=options.temperature,
-        pointer_temperature=options.pointer_temperature, num_samples=options.samples, generator=generator,
+        torch.from_numpy(points)[None],
+        torch.from_numpy(normals)[None],
+        max_joints=options.max_joints,
+        min_joints=options.min_joints,
+        temperature=options.temperature,
+        pointer_temperature=options.pointer_temperature,
+        num_samples=options.samples,
+        generator=generator,
     )
     return skeleton, points, normals
 
@@ -89,9 +98,16 @@ def keep_largest(weights: np.ndarray, count: int | None = INFLUENCES) -> np.ndar
     return kept
 
 
-def skin_vertices(model: RigAnything, points: np.ndarray | torch.Tensor, normals: np.ndarray | torch.Tensor,
-                  skeleton: Skeleton, vertices: np.ndarray | torch.Tensor, vertex_normal: np.ndarray | torch.Tensor,
-                  influences: int | None = INFLUENCES, chunk: int = SKIN_CHUNK) -> np.ndarray:
+def skin_vertices(
+    model: RigAnything,
+    points: np.ndarray | torch.Tensor,
+    normals: np.ndarray | torch.Tensor,
+    skeleton: Skeleton,
+    vertices: np.ndarray | torch.Tensor,
+    vertex_normal: np.ndarray | torch.Tensor,
+    influences: int | None = INFLUENCES,
+    chunk: int = SKIN_CHUNK,
+) -> np.ndarray:
     """Skin weights (V, K) float32 of every vertex over the skeleton's joints (model input frame):
     (L, 3) points and normals, (V, 3) vertices and vertex normals, each vertex a query of the
     network. `influences`: see `keep_largest`. Vertices go through the network `chunk` at a time."""
@@ -101,14 +117,16 @@ def skin_vertices(model: RigAnything, points: np.ndarray | torch.Tensor, normals
     weights = np.zeros((len(vertices), len(skeleton.joints)), np.float32)
     for start in range(0, len(vertices), chunk):
         part = slice(start, start + chunk)
-        (dense,) = model.skin_weights(cloud, cloud_normals, [skeleton], query=[vertices[part]],
-                                  query_normals=[vertex_normal[part]])  # (Q, K)
+        (dense,) = model.skin_weights(
+            cloud, cloud_normals, [skeleton], query=[vertices[part]], query_normals=[vertex_normal[part]]
+        )  # (Q, K)
         weights[part] = keep_largest(dense.cpu().numpy(), influences)
     return weights
 
 
-def blend_nearest(anchors: np.ndarray, anchor_weights: np.ndarray, vertices: np.ndarray,
-                  chunk: int = SKIN_CHUNK) -> np.ndarray:
+def blend_nearest(
+    anchors: np.ndarray, anchor_weights: np.ndarray, vertices: np.ndarray, chunk: int = SKIN_CHUNK
+) -> np.ndarray:
     """Weights (V, K) of vertices from weights (M, K) known at anchor points (M, 3): the
     inverse-distance blend of the `NEIGHBOURS` nearest anchors (a vertex on an anchor takes
     that anchor's weights), then the `INFLUENCES` largest kept."""
@@ -126,8 +144,15 @@ def blend_nearest(anchors: np.ndarray, anchor_weights: np.ndarray, vertices: np.
     return weights
 
 
-def skin_mesh(model: RigAnything, points: np.ndarray, normals: np.ndarray, skeleton: Skeleton,
-              vertices: np.ndarray, faces: np.ndarray, options: RigOptions) -> tuple[np.ndarray, np.ndarray]:
+def skin_mesh(
+    model: RigAnything,
+    points: np.ndarray,
+    normals: np.ndarray,
+    skeleton: Skeleton,
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    options: RigOptions,
+) -> tuple[np.ndarray, np.ndarray]:
     """Top-`INFLUENCES` skin weights (V, K) and vertex normals (V, 3) of a mesh (model input frame).
 
     Every vertex is a query of the network, unless `options.skin_points` is set and the mesh has
@@ -142,9 +167,16 @@ def skin_mesh(model: RigAnything, points: np.ndarray, normals: np.ndarray, skele
     return blend_nearest(anchors, anchor_weights, vertices), normal
 
 
-def write_outputs(out: Path, name: str, vertices: np.ndarray, faces: np.ndarray, rig: Rig,
-                  normals: np.ndarray, formats: tuple[str, ...] = ("glb",),
-                  fbx_preset: str = "blender") -> dict[str, str]:
+def write_outputs(
+    out: Path,
+    name: str,
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    rig: Rig,
+    normals: np.ndarray,
+    formats: tuple[str, ...] = ("glb",),
+    fbx_preset: str = "blender",
+) -> dict[str, str]:
     """Write `<name>.glb` and/or `<name>.fbx` (`formats`), `<name>_rig.txt` and `<name>.png` into
     `out`; returns their paths."""
     paths = {kind: out / f"{name}.{kind}" for kind in formats}
@@ -157,7 +189,8 @@ def write_outputs(out: Path, name: str, vertices: np.ndarray, faces: np.ndarray,
             glb.unlink()
     write_rig_info(paths["rig_txt"], rig)
     shown = vertices[:: max(1, len(vertices) // PREVIEW_VERTICES)]
-    figure = skeleton_figure([shown], [{"predicted": (rig.joints, rig.parents)}],
-                             titles=[f"{name}: {rig.num_joints} joints"])
+    figure = skeleton_figure(
+        [shown], [{"predicted": (rig.joints, rig.parents)}], titles=[f"{name}: {rig.num_joints} joints"]
+    )
     figure_to_png(figure, paths["png"])
     return {kind: str(path) for kind, path in paths.items()}

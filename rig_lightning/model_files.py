@@ -17,6 +17,7 @@ An exported model folder (`rig-lightning export`) holds:
 `.ckpt` directly (its generation settings are the run's hyper-parameters) and sets the network's
 `generation`; `shipped_model_dir` is the model inside the installed package.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -61,24 +62,38 @@ class GenerationSettings:
             raise ModelError(f"{path}: unknown generation settings {unknown}; known: {sorted(fields)}")
         settings = cls(**values)
         temperatures = (settings.temperature, settings.pointer_temperature)
-        valid = (isinstance(settings.temperature, (int, float))
-                 and all(t is None or isinstance(t, (int, float)) and t >= 0 for t in temperatures)
-                 and (settings.num_samples is None
-                      or isinstance(settings.num_samples, int) and settings.num_samples >= 1))
+        valid = (
+            isinstance(settings.temperature, (int, float))
+            and all(t is None or isinstance(t, (int, float)) and t >= 0 for t in temperatures)
+            and (
+                settings.num_samples is None
+                or isinstance(settings.num_samples, int)
+                and settings.num_samples >= 1
+            )
+        )
         if not valid:
-            raise ModelError(f"{path}: generation settings need temperatures >= 0 and num_samples >= 1 "
-                             f"(or null), got {values}")
+            raise ModelError(
+                f"{path}: generation settings need temperatures >= 0 and num_samples >= 1 "
+                f"(or null), got {values}"
+            )
         return settings
 
-    def overridden(self, temperature: float | None, pointer_temperature: float | None,
-                   num_samples: int | None, default_samples: int) -> GenerationSettings:
+    def overridden(
+        self,
+        temperature: float | None,
+        pointer_temperature: float | None,
+        num_samples: int | None,
+        default_samples: int,
+    ) -> GenerationSettings:
         """These settings with each argument that is not None in its place, and `default_samples`
         where neither names a count."""
         if num_samples is None:
             num_samples = default_samples if self.num_samples is None else self.num_samples
-        return GenerationSettings(self.temperature if temperature is None else temperature,
-                                  self.pointer_temperature if pointer_temperature is None else pointer_temperature,
-                                  num_samples)
+        return GenerationSettings(
+            self.temperature if temperature is None else temperature,
+            self.pointer_temperature if pointer_temperature is None else pointer_temperature,
+            num_samples,
+        )
 
 
 def generation_of(model: RigAnything) -> GenerationSettings:
@@ -145,7 +160,7 @@ def network_config(checkpoint: dict, path: str | Path) -> RigAnythingConfig:
 def network_state(checkpoint: dict, path: str | Path) -> dict[str, torch.Tensor]:
     """The network's weights from a checkpoint's `state_dict` (EMA weights when the run averaged)."""
     state = {
-        key[len(NETWORK_PREFIX):]: value
+        key[len(NETWORK_PREFIX) :]: value
         for key, value in checkpoint["state_dict"].items()
         if key.startswith(NETWORK_PREFIX)
     }
@@ -215,8 +230,11 @@ def _read_folder(folder: Path) -> tuple[RigAnythingConfig, dict[str, torch.Tenso
             raise ModelError(f"{folder}: not an exported model folder (no {needed.name})")
     values = _read_json_object(config_path)
     generation_path = folder / GENERATION_FILE
-    generation = (GenerationSettings.from_dict(_read_json_object(generation_path), generation_path)
-                  if generation_path.is_file() else GenerationSettings())
+    generation = (
+        GenerationSettings.from_dict(_read_json_object(generation_path), generation_path)
+        if generation_path.is_file()
+        else GenerationSettings()
+    )
     try:
         state = load_file(weights_path)
     except (OSError, SafetensorError) as error:
@@ -228,8 +246,13 @@ def _read_folder(folder: Path) -> tuple[RigAnythingConfig, dict[str, torch.Tenso
 # Exporting
 
 
-def save_model(model: RigAnything, folder: str | Path, dtype: str = "float32", source: str = "",
-               generation: GenerationSettings | None = None) -> dict:
+def save_model(
+    model: RigAnything,
+    folder: str | Path,
+    dtype: str = "float32",
+    source: str = "",
+    generation: GenerationSettings | None = None,
+) -> dict:
     """Write `model` as `folder/model.safetensors` + `folder/config.json`, and `generation` as
     `folder/generation.json` when given (the folder is created; existing files are replaced).
     Returns the tensors written."""

@@ -21,6 +21,7 @@ collective whose peer is gone would never act. A watchdog thread, woken by the s
 (`signal.set_wakeup_fd`), ends the process `STOP_GRACE_S` seconds after a stop signal that was not
 acted on, and at once on a second stop signal.
 """
+
 from __future__ import annotations
 
 import os
@@ -174,7 +175,9 @@ class RunSignals(L.Callback):
         self._uninstall()
         self._requeue_signal = None
 
-    def on_exception(self, trainer: L.Trainer, pl_module: L.LightningModule, exception: BaseException) -> None:
+    def on_exception(
+        self, trainer: L.Trainer, pl_module: L.LightningModule, exception: BaseException
+    ) -> None:
         # Lightning calls no teardown after an exception; a stop keeps its deadline until the exit
         self._uninstall(keep_watchdog=bool(SIGNALS.noted_stop))
 
@@ -218,5 +221,8 @@ class _Watchdog(threading.Thread):
 
 
 def _exit_now(signum: int, what: str) -> None:
-    os.write(2, f"rig-lightning: process {os.getpid()} {what} {signal.Signals(signum).name}; ending it now\n".encode())
+    os.write(
+        2,
+        f"rig-lightning: process {os.getpid()} {what} {signal.Signals(signum).name}; ending it now\n".encode(),
+    )
     os._exit(128 + signum)

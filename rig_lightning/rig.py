@@ -8,6 +8,7 @@ The functions below are the one place in the project for: validation, BFS serial
 a random order among siblings, forward kinematics and linear blend skinning, the paper's random
 pose augmentation, and the coordinate frame of docs/metrics.md.
 """
+
 from __future__ import annotations
 
 from collections import deque
@@ -59,8 +60,9 @@ def check_tree(parents: np.ndarray) -> int:
     return int(roots[0])
 
 
-def bfs_order(parents: np.ndarray, rng: np.random.Generator | None = None,
-              key: np.ndarray | None = None) -> np.ndarray:
+def bfs_order(
+    parents: np.ndarray, rng: np.random.Generator | None = None, key: np.ndarray | None = None
+) -> np.ndarray:
     """Breadth-first order of the joints, starting at the root.
 
     Siblings are visited in increasing index by default; in a random order drawn from `rng` when

@@ -15,6 +15,7 @@ For each input mesh:
 
 A broken input is recorded with its error in `summary.json` (and printed) and the run goes on.
 """
+
 from __future__ import annotations
 
 import importlib.util
@@ -40,8 +41,15 @@ SUMMARY_FILE = "summary.json"
 FORMATS = {"glb": ("glb",), "fbx": ("fbx",), "all": ("glb", "fbx")}  # --format -> rigged files written
 
 
-def rig_file(model: RigAnything, path: Path, out: Path, name: str, options: RigOptions,
-             formats: tuple[str, ...] = ("glb",), fbx_preset: str = "blender") -> dict:
+def rig_file(
+    model: RigAnything,
+    path: Path,
+    out: Path,
+    name: str,
+    options: RigOptions,
+    formats: tuple[str, ...] = ("glb",),
+    fbx_preset: str = "blender",
+) -> dict:
     """Rig one mesh file and write its outputs; returns its `summary.json` entry (joints,
     vertices, faces, score, seconds per stage, outputs). Raises on bad input."""
     clock = _Clock()
@@ -58,8 +66,13 @@ def rig_file(model: RigAnything, path: Path, out: Path, name: str, options: RigO
     outputs = write_outputs(out, name, vertices, faces, rig, normal, formats, fbx_preset)
     clock.lap("write")
     return {
-        "joints": rig.num_joints, "vertices": len(vertices), "faces": len(faces),
-        "score": skeleton.score, "seconds": clock.total(), "stage_seconds": clock.laps, "outputs": outputs,
+        "joints": rig.num_joints,
+        "vertices": len(vertices),
+        "faces": len(faces),
+        "score": skeleton.score,
+        "seconds": clock.total(),
+        "stage_seconds": clock.laps,
+        "outputs": outputs,
     }
 
 
@@ -91,7 +104,8 @@ def find_inputs(inputs: list[str | Path], out: Path) -> list[Path]:
     for item in map(Path, inputs):
         if item.is_dir():
             found += sorted(
-                p for p in item.rglob("*")
+                p
+                for p in item.rglob("*")
                 if p.suffix.lower() in MESH_SUFFIXES and p.is_file() and out not in p.resolve().parents
             )
         else:
@@ -119,11 +133,21 @@ def describe_error(path: Path, error: Exception) -> str:
 # The command
 
 
-def rig(inputs: list[str], out: str | Path, model: str | None = None, samples: int | None = None, seed: int = 0,
-        temperature: float | None = None, pointer_temperature: float | None = None,
-        max_joints: int = 64, min_joints: int = 0,
-        points: int | None = None, skin_points: int = 2048, format: Literal["glb", "fbx", "all"] = "glb",
-        fbx_preset: Literal["blender", "unity", "unreal"] = "blender") -> int:
+def rig(
+    inputs: list[str],
+    out: str | Path,
+    model: str | None = None,
+    samples: int | None = None,
+    seed: int = 0,
+    temperature: float | None = None,
+    pointer_temperature: float | None = None,
+    max_joints: int = 64,
+    min_joints: int = 0,
+    points: int | None = None,
+    skin_points: int = 2048,
+    format: Literal["glb", "fbx", "all"] = "glb",
+    fbx_preset: Literal["blender", "unity", "unreal"] = "blender",
+) -> int:
     """Rig meshes: per input a rigged OUT/<name>.glb (or .fbx), <name>_rig.txt and <name>.png.
 
     One OUT/summary.json records the run: the settings, and per input its outputs or its error.
@@ -157,26 +181,41 @@ def rig(inputs: list[str], out: str | Path, model: str | None = None, samples: i
     if any(t is not None and t < 0 for t in (temperature, pointer_temperature)):
         raise ModelError("--temperature and --pointer_temperature must be at least 0")
     if format not in FORMATS or fbx_preset not in blender.FBX_PRESETS:
-        raise ModelError(f"--format is one of {', '.join(FORMATS)}, "
-                         f"--fbx_preset one of {', '.join(blender.FBX_PRESETS)}")
+        raise ModelError(
+            f"--format is one of {', '.join(FORMATS)}, --fbx_preset one of {', '.join(blender.FBX_PRESETS)}"
+        )
     formats = FORMATS[format]
     if "fbx" in formats and importlib.util.find_spec("bpy") is None:
         raise ModelError(f"--format {format} writes FBX through Blender, which needs bpy: {blender.INSTALL}")
     model_path = resolve_model_path(model)
     network = load_model(model_path)
-    generation = generation_of(network).overridden(temperature, pointer_temperature, samples, RigOptions.samples)
-    options = RigOptions(generation.num_samples, seed, generation.temperature, generation.pointer_temperature,
-                         max_joints, min_joints, points, skin_points)
+    generation = generation_of(network).overridden(
+        temperature, pointer_temperature, samples, RigOptions.samples
+    )
+    options = RigOptions(
+        generation.num_samples,
+        seed,
+        generation.temperature,
+        generation.pointer_temperature,
+        max_joints,
+        min_joints,
+        points,
+        skin_points,
+    )
     limit = network.config.max_joints
     if not 0 <= min_joints <= max_joints or max_joints < 1 or min_joints > limit:
-        raise ModelError(f"need 0 <= --min_joints <= --max_joints, --max_joints >= 1 and --min_joints <= "
-                         f"{limit} (the model's limit); got {min_joints} and {max_joints}")
+        raise ModelError(
+            f"need 0 <= --min_joints <= --max_joints, --max_joints >= 1 and --min_joints <= "
+            f"{limit} (the model's limit); got {min_joints} and {max_joints}"
+        )
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     paths = find_inputs(inputs, out)
     entries = []
     with torch.inference_mode():
-        for path, name in tqdm(list(zip(paths, output_names(paths))), desc="rig", unit="mesh", file=sys.stderr):
+        for path, name in tqdm(
+            list(zip(paths, output_names(paths))), desc="rig", unit="mesh", file=sys.stderr
+        ):
             entry = {"input": str(path), "name": name}
             try:
                 entry |= rig_file(network, path, out, name, options, formats, fbx_preset)
@@ -186,8 +225,13 @@ def rig(inputs: list[str], out: str | Path, model: str | None = None, samples: i
             entries.append(entry)
     rigged = sum("error" not in e for e in entries)
     settings = asdict(options) | {"format": format, "fbx_preset": fbx_preset}
-    summary = {"model": str(model_path), "settings": settings, "rigged": rigged,
-               "failed": len(entries) - rigged, "inputs": entries}
+    summary = {
+        "model": str(model_path),
+        "settings": settings,
+        "rigged": rigged,
+        "failed": len(entries) - rigged,
+        "inputs": entries,
+    }
     (out / SUMMARY_FILE).write_text(json.dumps(summary, indent=2) + "\n")
     if not paths:
         print(f"rig-lightning rig: no mesh file found in {' '.join(map(str, inputs))}", file=sys.stderr)

@@ -5,6 +5,7 @@ schedule, loss logging, and validation by real generation scored with the riggin
 Weight averaging (EMA) is Lightning's `EMAWeightAveraging` callback, set in the trainer config:
 it swaps the averaged weights in for validation and stores them as the checkpoint's state_dict.
 """
+
 from __future__ import annotations
 
 import io
@@ -54,17 +55,22 @@ def warmup_cosine(step: int, warmup_steps: int, total_steps: float, min_lr_ratio
     return min_lr_ratio + (1 - min_lr_ratio) * 0.5 * (1 + math.cos(math.pi * progress))
 
 
-def adamw(network: nn.Module, lr: float, weight_decay: float, betas: tuple[float, float],
-          fused: bool = True) -> torch.optim.AdamW:
+def adamw(
+    network: nn.Module, lr: float, weight_decay: float, betas: tuple[float, float], fused: bool = True
+) -> torch.optim.AdamW:
     """AdamW with weight decay on the matrices only. `fused`: torch's one-pass kernel where it
     has one (CPU, CUDA) instead of a loop per parameter; 0.41 s instead of 0.44 s per `small`
     training step on 2 CPU cores (results/train_step/train_step_adamw_xeon.txt)."""
     params = [p for p in network.parameters() if p.requires_grad]
     fused = fused and all(p.device.type in ("cpu", "cuda") for p in params)
     return torch.optim.AdamW(
-        [{"params": [p for p in params if p.ndim >= 2], "weight_decay": weight_decay},
-         {"params": [p for p in params if p.ndim < 2], "weight_decay": 0.0}],
-        lr=lr, betas=betas, fused=fused or None,
+        [
+            {"params": [p for p in params if p.ndim >= 2], "weight_decay": weight_decay},
+            {"params": [p for p in params if p.ndim < 2], "weight_decay": 0.0},
+        ],
+        lr=lr,
+        betas=betas,
+        fused=fused or None,
     )
 
 
@@ -75,8 +81,13 @@ def schedule_of(trainer: L.Trainer, module: RigLightningModule) -> dict:
     timer = next((callback for callback in trainer.callbacks if isinstance(callback, Timer)), None)
     remaining = None if timer is None else timer.time_remaining(RunningStage.TRAINING)
     max_time = None if remaining is None else round(remaining + timer.time_elapsed(RunningStage.TRAINING))
-    return {"max_steps": trainer.max_steps, "max_epochs": trainer.max_epochs, "max_time": max_time,
-            "warmup_steps": module.hparams.warmup_steps, "min_lr_ratio": module.hparams.min_lr_ratio}
+    return {
+        "max_steps": trainer.max_steps,
+        "max_epochs": trainer.max_epochs,
+        "max_time": max_time,
+        "warmup_steps": module.hparams.warmup_steps,
+        "min_lr_ratio": module.hparams.min_lr_ratio,
+    }
 
 
 def batch_seed(keys: list[str]) -> int:
@@ -156,7 +167,10 @@ class RigLightningModule(L.LightningModule):
 
     def _loss_names(self) -> list[str]:
         """The terms the network returns (the pointer's only with a joint pointer), and `loss`."""
-        return ["loss", *(term for term in LOSS_TERMS if term != "pointer" or self.network.pointer is not None)]
+        return [
+            "loss",
+            *(term for term in LOSS_TERMS if term != "pointer" or self.network.pointer is not None),
+        ]
 
     def training_step(self, batch: dict, batch_idx: int) -> torch.Tensor:
         losses = self._losses(batch)
@@ -169,8 +183,9 @@ class RigLightningModule(L.LightningModule):
         # Lightning refuses to clip the gradients of a fused optimizer under mixed precision (it
         # takes such an optimizer to unscale them itself), so mixed precision keeps the loop
         mixed = str(self.trainer.precision).endswith("-mixed")
-        optimizer = adamw(self.network, self.hparams.lr, self.hparams.weight_decay, self.hparams.betas,
-                          fused=not mixed)
+        optimizer = adamw(
+            self.network, self.hparams.lr, self.hparams.weight_decay, self.hparams.betas, fused=not mixed
+        )
         total = self.trainer.estimated_stepping_batches  # a resume may not change it unasked (cli.py)
         schedule = torch.optim.lr_scheduler.LambdaLR(
             optimizer,
@@ -248,7 +263,10 @@ class RigLightningModule(L.LightningModule):
         points, normals = batch["points"], batch["normals"]
         generator = torch.Generator(device=points.device).manual_seed(0)
         predicted = self.network.generate(
-            points, normals, max_joints=self.network.config.max_joints, generator=generator,
+            points,
+            normals,
+            max_joints=self.network.config.max_joints,
+            generator=generator,
             **self._generation_settings(),
         )
         gt = [unpad(batch, i) for i in range(len(points))]
@@ -283,15 +301,22 @@ class RigLightningModule(L.LightningModule):
         """Compute (synced over the ranks), log and reset the stage's metrics; every rank makes
         the same calls in the same order, whatever it saw."""
         losses = {name: self.loss_means[f"{stage}_{name}"] for name in self._loss_names()}
-        scores = {name: self.metrics[f"{stage}_{name}"] for name in
-                  ("skeleton", "connectivity", "skinning", "random_cd_j2j", "joint_count_error")}
+        scores = {
+            name: self.metrics[f"{stage}_{name}"]
+            for name in ("skeleton", "connectivity", "skinning", "random_cd_j2j", "joint_count_error")
+        }
         if not SIGNALS.pending:  # else a signal ended the pass on every rank: partial, not logged
             values = {name: float(mean.compute()) for name, mean in losses.items()}
             for name, metric in scores.items():
                 computed = metric.compute()
                 if isinstance(computed, dict):  # every class reports num_shapes; the skeleton's is kept
-                    values.update({POINT_SKIN_NAMES.get(k, k): v for k, v in computed.items()
-                                   if name == "skeleton" or k != "num_shapes"})
+                    values.update(
+                        {
+                            POINT_SKIN_NAMES.get(k, k): v
+                            for k, v in computed.items()
+                            if name == "skeleton" or k != "num_shapes"
+                        }
+                    )
                 else:
                     values[name] = float(computed)
             self.log_dict({f"{stage}/{k}": float(v) for k, v in values.items()}, sync_dist=False)
@@ -309,8 +334,13 @@ class RigLightningModule(L.LightningModule):
         points, predicted, gt = self._picture
         fig = skeleton_figure(
             list(points),
-            [{"predicted": (p.joints.cpu().numpy(), p.parents.cpu().numpy()),
-              "ground truth": (j.cpu().numpy(), q.cpu().numpy())} for p, (j, q, _) in zip(predicted, gt)],
+            [
+                {
+                    "predicted": (p.joints.cpu().numpy(), p.parents.cpu().numpy()),
+                    "ground truth": (j.cpu().numpy(), q.cpu().numpy()),
+                }
+                for p, (j, q, _) in zip(predicted, gt)
+            ],
         )
         png = figure_to_png(fig)
         for logger in wandb_loggers:
@@ -331,16 +361,34 @@ class RigLightningModule(L.LightningModule):
         points, normals = batch["points"], batch["normals"]
         generator = torch.Generator(device=points.device).manual_seed(batch_seed(batch["__key__"]))
         skeletons = self.network.generate(
-            points, normals, max_joints=self.network.config.max_joints, generator=generator,
+            points,
+            normals,
+            max_joints=self.network.config.max_joints,
+            generator=generator,
             **self._generation_settings(),
         )
         rigs = []
         for i, (key, skeleton) in enumerate(zip(batch["__key__"], skeletons)):
             vertices, faces = batch["mesh_vertices"][i].cpu().numpy(), batch["mesh_faces"][i].cpu().numpy()
             normal = vertex_normals(vertices, faces)
-            weights = skin_vertices(self.network, points[i], normals[i], skeleton,
-                                    torch.from_numpy(vertices).to(points), torch.from_numpy(normal).to(points))
-            rigs.append({"key": key, "joints": skeleton.joints.cpu().numpy(), "parents": skeleton.parents.cpu().numpy(),
-                         "score": skeleton.score, "vertices": vertices, "faces": faces, "vertex_normals": normal,
-                         "weights": weights})
+            weights = skin_vertices(
+                self.network,
+                points[i],
+                normals[i],
+                skeleton,
+                torch.from_numpy(vertices).to(points),
+                torch.from_numpy(normal).to(points),
+            )
+            rigs.append(
+                {
+                    "key": key,
+                    "joints": skeleton.joints.cpu().numpy(),
+                    "parents": skeleton.parents.cpu().numpy(),
+                    "score": skeleton.score,
+                    "vertices": vertices,
+                    "faces": faces,
+                    "vertex_normals": normal,
+                    "weights": weights,
+                }
+            )
         return rigs

@@ -2,6 +2,7 @@
 
 Used for the per-epoch validation picture, the `rig` preview and the `evaluate` gallery.
 """
+
 from __future__ import annotations
 
 import io

@@ -33,9 +33,9 @@ import webdataset as wds
 from rig_lightning.data import ExampleConfig
 from rig_lightning.data.sources import resolve_datasets
 from rig_lightning.data.streams import EvalStream
-from rig_lightning.model_files import load_model
 from rig_lightning.io.shards import decode_sample
 from rig_lightning.metrics.functional import cd_j2j, joint_matching
+from rig_lightning.model_files import load_model
 from rig_lightning.training import unpad
 
 RELATIONS = ("parent", "sibling", "grandparent", "other")
@@ -69,8 +69,11 @@ def near_duplicates(joints: np.ndarray, parents: np.ndarray, radius: float) -> C
 
 def without_other_duplicates(joints: np.ndarray, parents: np.ndarray, radius: float) -> np.ndarray:
     """The joints less those within `radius` of an earlier joint of another branch."""
-    keep = [0] + [joint for joint, distance, kind in nearest_earlier(joints, parents)
-                  if distance >= radius or kind != "other"]
+    keep = [0] + [
+        joint
+        for joint, distance, kind in nearest_earlier(joints, parents)
+        if distance >= radius or kind != "other"
+    ]
     return joints[keep]
 
 
@@ -85,8 +88,9 @@ def categories(data: str, split: str) -> dict[str, str]:
 
 
 @torch.no_grad()
-def compare(model, stream, shapes: int, temperatures: tuple[float, float],
-            category: dict[str, str], drop: list[float]) -> str:
+def compare(
+    model, stream, shapes: int, temperatures: tuple[float, float], category: dict[str, str], drop: list[float]
+) -> str:
     """The tables of the module docstring, as markdown."""
     by_category = defaultdict(list)  # category -> [(G, P, IoU)]
     duplicates = {"generated": Counter(), "ground truth": Counter()}
@@ -96,24 +100,36 @@ def compare(model, stream, shapes: int, temperatures: tuple[float, float],
     for batch in stream:
         count = min(len(batch["points"]), shapes - done)
         points, normals = batch["points"][:count], batch["normals"][:count]
-        predicted = model.generate(points, normals, max_joints=model.config.max_joints,
-                                   temperature=temperatures[0], pointer_temperature=temperatures[1],
-                                   generator=torch.Generator().manual_seed(0))
+        predicted = model.generate(
+            points,
+            normals,
+            max_joints=model.config.max_joints,
+            temperature=temperatures[0],
+            pointer_temperature=temperatures[1],
+            generator=torch.Generator().manual_seed(0),
+        )
         for i, skeleton in enumerate(predicted):
             gt_joints, gt_parents, tolerance = (x.numpy() for x in unpad(batch, i))
             joints, parents = skeleton.joints.numpy(), skeleton.parents.numpy()
             iou = joint_matching(joints, gt_joints, tolerance)["iou"] if len(joints) else 0.0
             by_category[category[batch["__key__"][i]]].append((len(gt_joints), len(joints), iou))
             radius = float(np.median(tolerance)) / 2
-            for name, (j, p) in {"generated": (joints, parents),
-                                 "ground truth": (gt_joints, gt_parents)}.items():
+            for name, (j, p) in {
+                "generated": (joints, parents),
+                "ground truth": (gt_joints, gt_parents),
+            }.items():
                 duplicates[name] += near_duplicates(j, p, radius)
                 joints_seen[name] += len(j)
             for drop_radius, scores in dropped.items():
                 kept = without_other_duplicates(joints, parents, drop_radius) if len(joints) else joints
                 if len(kept):
-                    scores.append((joint_matching(kept, gt_joints, tolerance)["iou"],
-                                   cd_j2j(kept, gt_joints), len(kept)))
+                    scores.append(
+                        (
+                            joint_matching(kept, gt_joints, tolerance)["iou"],
+                            cd_j2j(kept, gt_joints),
+                            len(kept),
+                        )
+                    )
         done += count
         if done >= shapes:
             break
@@ -122,18 +138,30 @@ def compare(model, stream, shapes: int, temperatures: tuple[float, float],
     by_category["all"] = [row for rows in by_category.values() for row in rows]
     for name in sorted(by_category, key=lambda name: (name == "all", name)):
         g, p, iou = np.array(by_category[name], dtype=float).T
-        lines.append(f"| {name} | {len(g)} | {g.mean():.1f} | {p.mean():.1f} | "
-                     f"{np.abs(p - g).mean():.1f} | {np.mean(p < g - OFF_BY):.2f} | "
-                     f"{np.mean(p > g + OFF_BY):.2f} | {iou.mean():.3f} |")
-    lines += ["", "near-duplicate joints per joint, by the relation of the earlier one:", "",
-              "| skeletons | joints | " + " | ".join(RELATIONS) + " | all |", "|" + "---|" * 7]
+        lines.append(
+            f"| {name} | {len(g)} | {g.mean():.1f} | {p.mean():.1f} | "
+            f"{np.abs(p - g).mean():.1f} | {np.mean(p < g - OFF_BY):.2f} | "
+            f"{np.mean(p > g + OFF_BY):.2f} | {iou.mean():.3f} |"
+        )
+    lines += [
+        "",
+        "near-duplicate joints per joint, by the relation of the earlier one:",
+        "",
+        "| skeletons | joints | " + " | ".join(RELATIONS) + " | all |",
+        "|" + "---|" * 7,
+    ]
     for name, found in duplicates.items():
         total = joints_seen[name]
         cells = [f"{found[r] / total:.3f}" for r in RELATIONS] + [f"{sum(found.values()) / total:.3f}"]
         lines.append(f"| {name} | {total} | " + " | ".join(cells) + " |")
     if drop:
-        lines += ["", "generated joints within R of another branch's joint dropped (R = 0: none):",
-                  "", "| R | IoU | CD-J2J | P |", "|---|---|---|---|"]
+        lines += [
+            "",
+            "generated joints within R of another branch's joint dropped (R = 0: none):",
+            "",
+            "| R | IoU | CD-J2J | P |",
+            "|---|---|---|---|",
+        ]
         for drop_radius, scores in dropped.items():
             iou, cd, count = np.array(scores).mean(0)
             lines.append(f"| {drop_radius:g} | {iou:.3f} | {cd:.4f} | {count:.1f} |")
@@ -155,10 +183,18 @@ def main() -> None:
     model = load_model(args.checkpoint).eval()
     config = ExampleConfig(model.config.num_points, model.config.max_joints)
     stream = EvalStream(args.split, resolve_datasets(args.data, args.split), config, 16, 0)
-    report = compare(model, stream, args.shapes, (args.temperature, args.pointer_temperature),
-                     categories(args.data, args.split), args.drop)
-    heading = (f"{args.checkpoint}: first {args.shapes} shapes of {args.data} ({args.split}), "
-               f"temperature {args.temperature}, pointer temperature {args.pointer_temperature}")
+    report = compare(
+        model,
+        stream,
+        args.shapes,
+        (args.temperature, args.pointer_temperature),
+        categories(args.data, args.split),
+        args.drop,
+    )
+    heading = (
+        f"{args.checkpoint}: first {args.shapes} shapes of {args.data} ({args.split}), "
+        f"temperature {args.temperature}, pointer temperature {args.pointer_temperature}"
+    )
     print(heading + "\n\n" + report)
     if args.out:
         args.out.write_text(heading + "\n\n" + report + "\n")

@@ -55,13 +55,20 @@ def make_task(generator: torch.Generator) -> tuple[torch.Tensor, list[torch.Tens
     return contexts, modes
 
 
-def build_head(kind: str, width: int, joint_scale: float, batch_mul: int,
-               target: str) -> torch.nn.Module:
+def build_head(kind: str, width: int, joint_scale: float, batch_mul: int, target: str) -> torch.nn.Module:
     """A head of 3 blocks on `small`'s context width, initialised as `RigAnything._init_weights`
     does it."""
-    network = RigAnything.from_preset("tiny", width=CONTEXT_WIDTH, heads=4, head_width=width,
-                                      head_depth=3, joint_head=kind, joint_scale=joint_scale,
-                                      diffusion_batch_mul=batch_mul, diffusion_target=target)
+    network = RigAnything.from_preset(
+        "tiny",
+        width=CONTEXT_WIDTH,
+        heads=4,
+        head_width=width,
+        head_depth=3,
+        joint_head=kind,
+        joint_scale=joint_scale,
+        diffusion_batch_mul=batch_mul,
+        diffusion_target=target,
+    )
     return network.joint_head
 
 
@@ -101,8 +108,11 @@ def run_variant(name, kind, width, joint_scale, batch_mul, lr, target, steps, ev
         if step % every == 0:
             error, coverage = score(head, contexts, modes, torch.Generator().manual_seed(1))
             rows.append((step, trained, loss.item(), error, coverage))
-            print(f"  {name:40s} step {step:5d} ({trained:5.1f} s): loss {loss.item():.3f}, "
-                  f"error {error:.3f}, coverage {coverage:.2f}", flush=True)
+            print(
+                f"  {name:40s} step {step:5d} ({trained:5.1f} s): loss {loss.item():.3f}, "
+                f"error {error:.3f}, coverage {coverage:.2f}",
+                flush=True,
+            )
     return rows
 
 
@@ -116,16 +126,20 @@ def main() -> None:
     torch.set_num_threads(args.threads)
     spread = make_task(torch.Generator().manual_seed(0))[1]
     mean_spread = torch.cat([(m - m.mean(0)).norm(dim=1) for m in spread]).mean()
-    print(f"{NUM_CONTEXTS} contexts, 1-3 modes each; distance of a mode to its context's mean "
-          f"(what an L2 head can reach): {float(mean_spread):.3f}")
+    print(
+        f"{NUM_CONTEXTS} contexts, 1-3 modes each; distance of a mode to its context's mean "
+        f"(what an L2 head can reach): {float(mean_spread):.3f}"
+    )
     results = {}
     for name, (kind, width, scale, mul, lr, target) in VARIANTS.items():
         if args.only and not any(text in name for text in args.only):
             continue
-        results[name] = run_variant(name, kind, width, scale, mul, lr, target, args.steps,
-                                    args.every)
-    print("\n| variant | " + " | ".join(f"step {row[0]}" for row in next(iter(results.values())))
-          + " | s / step |")
+        results[name] = run_variant(name, kind, width, scale, mul, lr, target, args.steps, args.every)
+    print(
+        "\n| variant | "
+        + " | ".join(f"step {row[0]}" for row in next(iter(results.values())))
+        + " | s / step |"
+    )
     print("|---|" + "---|" * (len(next(iter(results.values()))) + 1))
     for name, rows in results.items():
         cells = " | ".join(f"{error:.3f} / {coverage:.2f}" for _, _, _, error, coverage in rows)

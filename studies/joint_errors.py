@@ -30,8 +30,8 @@ from scipy.spatial import cKDTree
 from rig_lightning.data import ExampleConfig
 from rig_lightning.data.sources import resolve_datasets
 from rig_lightning.data.streams import EvalStream
-from rig_lightning.model_files import load_model
 from rig_lightning.model.rig_anything import END_JOINT
+from rig_lightning.model_files import load_model
 from rig_lightning.training import unpad
 
 FAR = 0.1  # a joint farther than this from its reference counts as misplaced
@@ -49,8 +49,11 @@ def joint_errors(model, batches: list[dict]) -> dict[str, float]:
         shape, out = model.encode(points, normals, batch["joints"][:, :kmax], batch["parents"][:, :kmax])
         steps = kmax + 1
         drawn, _, _ = model.sample_joint(
-            out.flatten(0, 1), shape.repeat_interleave(steps, 0), points.repeat_interleave(steps, 0),
-            1.0, torch.Generator().manual_seed(index),
+            out.flatten(0, 1),
+            shape.repeat_interleave(steps, 0),
+            points.repeat_interleave(steps, 0),
+            1.0,
+            torch.Generator().manual_seed(index),
         )
         drawn = drawn.view(len(points), steps, 3).numpy()  # (B, kmax + 1, 3): a draw from every Z_k
         for i, skeleton in enumerate(predicted):
@@ -101,8 +104,13 @@ def main() -> None:
         stream = EvalStream(args.split, resolve_datasets(args.data, args.split), config, 16, 0)
         batches = []
         for batch in stream:  # the first `shapes` shapes, in the stream's order
-            batches.append({k: v[: args.shapes - 16 * len(batches)] for k, v in batch.items()
-                            if isinstance(v, torch.Tensor)})
+            batches.append(
+                {
+                    k: v[: args.shapes - 16 * len(batches)]
+                    for k, v in batch.items()
+                    if isinstance(v, torch.Tensor)
+                }
+            )
             if 16 * len(batches) >= args.shapes:
                 break
         rows[name] = joint_errors(model, batches)
@@ -111,13 +119,16 @@ def main() -> None:
     header = list(dict.fromkeys(key for row in rows.values() for key in row))
     lines = ["| model | " + " | ".join(header) + " |", "|" + "---|" * (len(header) + 1)]
     for name, row in rows.items():  # "-": the figure does not apply (no joint pointer)
-        cells = ["-" if key not in row else f"{row[key]:+.1f}" if "count" in key
-                 else f"{row[key]:.3f}" for key in header]
+        cells = [
+            "-" if key not in row else f"{row[key]:+.1f}" if "count" in key else f"{row[key]:.3f}"
+            for key in header
+        ]
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     print("\n".join(lines))
     if args.out:
-        args.out.write_text(f"shapes: first {args.shapes} of {args.data} ({args.split})\n\n"
-                            + "\n".join(lines) + "\n")
+        args.out.write_text(
+            f"shapes: first {args.shapes} of {args.data} ({args.split})\n\n" + "\n".join(lines) + "\n"
+        )
 
 
 if __name__ == "__main__":

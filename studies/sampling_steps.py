@@ -11,6 +11,7 @@ with the skeleton metrics of docs/metrics.md as `rig-lightning evaluate` scores 
 time per generated joint is measured in the same run. The joint head is most of `rig`'s
 generation time (docs/downstream.md), so this is the trade to choose `sampling_steps` from.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -23,10 +24,12 @@ import torch
 
 from rig_lightning.data import EvalStream, ExampleConfig, resolve_datasets
 from rig_lightning.evaluate import EvalOptions, Evaluation
-from rig_lightning.model_files import load_model, resolve_model_path
 from rig_lightning.model import RigAnything
+from rig_lightning.model_files import load_model, resolve_model_path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))  # the machine line of the speed benchmarks
+sys.path.insert(
+    0, str(Path(__file__).resolve().parents[1] / "benchmarks")
+)  # the machine line of the speed benchmarks
 from harness import load_average, machine  # noqa: E402
 
 SHOWN = ("iou", "precision", "recall", "cd_j2j", "cd_b2b")
@@ -61,8 +64,10 @@ def score(model: RigAnything, data: str, samples: int, seed: int) -> dict[str, f
             evaluation.update_skeletons(batch, torch.Generator().manual_seed(seed + index))
     values = evaluation.skeleton.compute()
     # a head call draws one joint for every sequence of the batch at once
-    return values | {"joints": float(evaluation.predicted_joints.compute()),
-                     "head_ms": 1e3 * head_seconds[0] / head_calls[0]}
+    return values | {
+        "joints": float(evaluation.predicted_joints.compute()),
+        "head_ms": 1e3 * head_seconds[0] / head_calls[0],
+    }
 
 
 def main() -> None:
@@ -76,18 +81,26 @@ def main() -> None:
     path = resolve_model_path(None if args.model == "shipped" else args.model)
     model = load_model(path)
     print(machine())
-    print(f"model {args.model} (trained with sampling_steps = {model.config.sampling_steps}), data {args.data}, "
-          f"{args.samples} sample(s) per shape, seed {args.seed}")
-    rows = {steps: score(with_sampling_steps(model, steps), args.data, args.samples, args.seed)
-            for steps in args.steps}
+    print(
+        f"model {args.model} (trained with sampling_steps = {model.config.sampling_steps}), data {args.data}, "
+        f"{args.samples} sample(s) per shape, seed {args.seed}"
+    )
+    rows = {
+        steps: score(with_sampling_steps(model, steps), args.data, args.samples, args.seed)
+        for steps in args.steps
+    }
     reference = rows[args.steps[0]]
     print(f"| steps | {' | '.join(SHOWN)} | joints | head ms per joint | head time vs {args.steps[0]} |")
     print("|---" * (len(SHOWN) + 4) + "|")
     for steps, row in rows.items():
-        print(f"| {steps} | {' | '.join(f'{row[k]:.3f}' for k in SHOWN)} | {row['joints']:.1f} | "
-              f"{row['head_ms']:.2f} | {row['head_ms'] / reference['head_ms']:.2f} |")
-    print(f"shapes: {int(reference['num_shapes'])}; time per joint is per call, which draws the joint "
-          "of every shape of a batch of 8 at once")
+        print(
+            f"| {steps} | {' | '.join(f'{row[k]:.3f}' for k in SHOWN)} | {row['joints']:.1f} | "
+            f"{row['head_ms']:.2f} | {row['head_ms'] / reference['head_ms']:.2f} |"
+        )
+    print(
+        f"shapes: {int(reference['num_shapes'])}; time per joint is per call, which draws the joint "
+        "of every shape of a batch of 8 at once"
+    )
     print(load_average())
 
 

@@ -1,5 +1,6 @@
 """Fixtures shared across the test folders: small real shard sets on disk, the options of a
 seconds-long fit, and a clean environment for child processes."""
+
 from __future__ import annotations
 
 import os
@@ -30,15 +31,27 @@ def tiny_fit_args(synthetic_shards):
 
     def args(run_dir: Path, max_steps: int) -> list[str]:
         return [
-            "--config", str(REPO / "configs" / "quickstart.yaml"),
-            "--model", str(REPO / "configs" / "model" / "tiny.yaml"),
-            f"--data.train={synthetic_shards}", f"--data.val={synthetic_shards}", f"--data.test={synthetic_shards}",
-            "--data.batch_size=4", "--data.num_workers=0", "--data.batches_per_epoch=2",
-            "--model.generation_shapes=2", "--model.picture_shapes=1", "--model.warmup_steps=2",
+            "--config",
+            str(REPO / "configs" / "quickstart.yaml"),
+            "--model",
+            str(REPO / "configs" / "model" / "tiny.yaml"),
+            f"--data.train={synthetic_shards}",
+            f"--data.val={synthetic_shards}",
+            f"--data.test={synthetic_shards}",
+            "--data.batch_size=4",
+            "--data.num_workers=0",
+            "--data.batches_per_epoch=2",
+            "--model.generation_shapes=2",
+            "--model.picture_shapes=1",
+            "--model.warmup_steps=2",
             "--model.network.sampling_steps=5",
-            f"--trainer.max_steps={max_steps}", "--trainer.max_time=null", "--trainer.log_every_n_steps=1",
-            f"--trainer.default_root_dir={run_dir}", f"--trainer.logger.init_args.save_dir={run_dir}",
-            "--trainer.enable_progress_bar=false", "--trainer.enable_model_summary=false",
+            f"--trainer.max_steps={max_steps}",
+            "--trainer.max_time=null",
+            "--trainer.log_every_n_steps=1",
+            f"--trainer.default_root_dir={run_dir}",
+            f"--trainer.logger.init_args.save_dir={run_dir}",
+            "--trainer.enable_progress_bar=false",
+            "--trainer.enable_model_summary=false",
         ]
 
     return args
@@ -50,8 +63,11 @@ def clean_env() -> dict[str, str]:
     SLURM, W&B or a launcher set (Lightning would read it as a cluster or a rank), one thread,
     and tests/ on the import path (for callbacks defined in test modules)."""
     launcher = ("RANK", "LOCAL_RANK", "WORLD_SIZE", "NODE_RANK", "GROUP_RANK", "MASTER_ADDR", "MASTER_PORT")
-    env = {key: value for key, value in os.environ.items()
-           if key not in launcher and not key.startswith(("PYTEST_", "SLURM_", "PL_", "WANDB_"))}
+    env = {
+        key: value
+        for key, value in os.environ.items()
+        if key not in launcher and not key.startswith(("PYTEST_", "SLURM_", "PL_", "WANDB_"))
+    }
     env["OMP_NUM_THREADS"] = "1"
     env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(REPO / "tests"), os.environ.get("PYTHONPATH")]))
     return env
@@ -75,8 +91,8 @@ def tiny_model_dir(tmp_path_factory) -> Path:
     """An exported tiny network (random weights, seeded) with 5 sampling steps."""
     import torch
 
-    from rig_lightning.model_files import save_model
     from rig_lightning.model import RigAnything
+    from rig_lightning.model_files import save_model
 
     torch.manual_seed(0)
     folder = tmp_path_factory.mktemp("model")

@@ -1,5 +1,6 @@
 """Callbacks that child processes of the tests load with `--trainer.callbacks+=probes.NAME`
 (tests/ is on their PYTHONPATH): what each rank did, and a validation slow enough to signal in."""
+
 from __future__ import annotations
 
 import json
@@ -35,7 +36,9 @@ class RankProbe(L.Callback):
         self.record["test_shapes"] = self.record.get("test_shapes", 0) + len(batch["points"])
 
     def _logged(self, trainer, prefix: str) -> dict:
-        return {key: float(value) for key, value in trainer.callback_metrics.items() if key.startswith(prefix)}
+        return {
+            key: float(value) for key, value in trainer.callback_metrics.items() if key.startswith(prefix)
+        }
 
     def on_validation_end(self, trainer, pl_module):
         if not trainer.sanity_checking:

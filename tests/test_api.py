@@ -1,4 +1,5 @@
 """The Python API: three lines from a mesh to a rig."""
+
 from __future__ import annotations
 
 import numpy as np

@@ -1,6 +1,7 @@
 """The Blender add-on (docs/blender_addon.md): its zip, the child-process runner (`job`, no bpy),
 and the operator in headless Blender rigging a mesh with the real rig-lightning program and the
 shipped model (`@pytest.mark.blender`: runs where bpy is installed, the [blender] extra)."""
+
 import ast
 import shutil
 import subprocess
@@ -37,14 +38,19 @@ def test_the_build_command_writes_an_installable_zip(tmp_path):
         init = archive.read(f"{ADDON_MODULE}/__init__.py").decode()
         runner = archive.read(f"{ADDON_MODULE}/job.py").decode()
     # Blender reads bl_info from the source without running it: a literal at module level
-    (info,) = [ast.literal_eval(node.value) for node in ast.parse(init).body
-               if isinstance(node, ast.Assign) and getattr(node.targets[0], "id", None) == "bl_info"]
+    (info,) = [
+        ast.literal_eval(node.value)
+        for node in ast.parse(init).body
+        if isinstance(node, ast.Assign) and getattr(node.targets[0], "id", None) == "bl_info"
+    ]
     assert info["category"] == "Rigging" and info["blender"] >= (4, 5, 0)
     # no torch nor rig_lightning inside Blender: the standard library, bpy and Blender's numpy only
     assert module_imports(runner) <= set(sys.stdlib_module_names)
     assert module_imports(init) <= set(sys.stdlib_module_names) | {"bpy", "numpy"}
     assert build_addon_zip(tmp_path / "again.zip").read_bytes() == out.read_bytes()  # reproducible
-    wrong = subprocess.run([*command, str(tmp_path / "addon.tar")], check=False, capture_output=True, text=True)
+    wrong = subprocess.run(
+        [*command, str(tmp_path / "addon.tar")], check=False, capture_output=True, text=True
+    )
     assert wrong.returncode == 2 and wrong.stderr.count("\n") == 1 and "must end in .zip" in wrong.stderr
 
 
@@ -64,16 +70,28 @@ def fake_rig(tmp_path: Path, script: str) -> list[str]:
 
 
 def test_a_run_follows_the_progress_bar_and_reads_the_summary(tmp_path):
-    summary = {"inputs": [
-        {"input": "/tmp/a/mesh0.obj", "name": "mesh0", "outputs": {"glb": f"{tmp_path}/mesh0.glb"}},
-        {"input": "/tmp/a/mesh1.obj", "name": "mesh1", "error": "/tmp/a/mesh1.obj: the mesh has no faces"},
-    ]}
-    run = job.RigJob(fake_rig(tmp_path, f"""
+    summary = {
+        "inputs": [
+            {"input": "/tmp/a/mesh0.obj", "name": "mesh0", "outputs": {"glb": f"{tmp_path}/mesh0.glb"}},
+            {
+                "input": "/tmp/a/mesh1.obj",
+                "name": "mesh1",
+                "error": "/tmp/a/mesh1.obj: the mesh has no faces",
+            },
+        ]
+    }
+    run = job.RigJob(
+        fake_rig(
+            tmp_path,
+            f"""
         write("rig:   0%|          | 0/2 [00:00<?, ?mesh/s]")
         write("\\rrig:  50%|#####     | 1/2 [00:02<00:02, 2.00s/mesh]")
         write("\\nrig-lightning rig: /tmp/a/mesh1.obj: the mesh has no faces\\n")
         json.dump({summary!r}, open(out + "/summary.json", "w"))
-    """), tmp_path)
+    """,
+        ),
+        tmp_path,
+    )
     result = run.result()
     assert (run.done, run.total, run.fraction) == (1, 2, 0.5)
     assert run.lines == ["rig-lightning rig: /tmp/a/mesh1.obj: the mesh has no faces"]
@@ -82,15 +100,22 @@ def test_a_run_follows_the_progress_bar_and_reads_the_summary(tmp_path):
 
 
 def test_a_run_without_a_summary_fails_with_its_last_line(tmp_path):
-    run = job.RigJob(fake_rig(tmp_path, """
+    run = job.RigJob(
+        fake_rig(
+            tmp_path,
+            """
         write("Traceback (most recent call last):\\n  File x\\n")
         write("rig-lightning rig: --samples and --points must be at least 1\\n")
         sys.exit(2)
-    """), tmp_path)
+    """,
+        ),
+        tmp_path,
+    )
     with pytest.raises(job.RigJobError) as failed:
         run.result()
-    assert str(failed.value) == ("rig-lightning failed (exit code 2): "
-                                 "rig-lightning rig: --samples and --points must be at least 1")
+    assert str(failed.value) == (
+        "rig-lightning failed (exit code 2): rig-lightning rig: --samples and --points must be at least 1"
+    )
 
 
 def test_the_program_is_the_setting_or_found_on_path(tmp_path, monkeypatch):
@@ -108,13 +133,29 @@ def test_the_program_is_the_setting_or_found_on_path(tmp_path, monkeypatch):
 
 
 def test_the_command_line_is_one_the_real_program_takes(tmp_path):
-    assert job.rig_command("rl", [Path("/a/x.obj")], Path("/o"), 0, 3) == ["rl", "rig", "/a/x.obj", "--out", "/o",
-                                                                           "--seed", "3"]
-    assert job.rig_command("rl", [Path("x.obj")], Path("o"), 2, 0, "m")[-4:] == ["--samples", "2", "--model", "m"]
+    assert job.rig_command("rl", [Path("/a/x.obj")], Path("/o"), 0, 3) == [
+        "rl",
+        "rig",
+        "/a/x.obj",
+        "--out",
+        "/o",
+        "--seed",
+        "3",
+    ]
+    assert job.rig_command("rl", [Path("x.obj")], Path("o"), 2, 0, "m")[-4:] == [
+        "--samples",
+        "2",
+        "--model",
+        "m",
+    ]
     # the real program parses it, and reports a missing input in its summary (rigging nothing)
-    program = shutil.which("rig-lightning", path=str(Path(sys.executable).parent)) or shutil.which("rig-lightning")
+    program = shutil.which("rig-lightning", path=str(Path(sys.executable).parent)) or shutil.which(
+        "rig-lightning"
+    )
     missing = tmp_path / "missing.obj"
-    result = job.RigJob(job.rig_command(program, [missing], tmp_path / "out", 1, 0), tmp_path / "out").result()
+    result = job.RigJob(
+        job.rig_command(program, [missing], tmp_path / "out", 1, 0), tmp_path / "out"
+    ).result()
     assert result.rigged == {} and len(result.errors) == 1 and result.errors[0].startswith(f"{missing}: ")
 
 

@@ -1,4 +1,5 @@
 """configs/: the model files are the presets, and every experiment and group file parses."""
+
 from __future__ import annotations
 
 import dataclasses
@@ -12,8 +13,15 @@ from rig_lightning.model.config import PRESETS
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 EXPERIMENTS = sorted(CONFIGS.glob("*.yaml"))
-GROUP_FILES = sorted(path for group in ("data", "trainer", "logger") for path in (CONFIGS / group).glob("*.yaml"))
-PRESET_OF_EXPERIMENT = {"quickstart": "small", "synthetic_small": "small", "campaign": "small", "paper": "paper"}
+GROUP_FILES = sorted(
+    path for group in ("data", "trainer", "logger") for path in (CONFIGS / group).glob("*.yaml")
+)
+PRESET_OF_EXPERIMENT = {
+    "quickstart": "small",
+    "synthetic_small": "small",
+    "campaign": "small",
+    "paper": "paper",
+}
 PRECISION_OF_ACCELERATOR = {"cpu": "32-true", "gpu": "bf16-mixed"}
 
 
@@ -54,7 +62,11 @@ def test_paper_recipe_runs_eight_gpus_per_node():
     trainer = yaml.safe_load((CONFIGS / "paper.yaml").read_text())["trainer"]
     assert (trainer["devices"], trainer["strategy"], trainer["precision"]) == (8, "ddp", "bf16-mixed")
     ablations = (CONFIGS / "paper.yaml").read_text()
-    for switch in ("--model.network.joint_head=l2", "--model.network.use_normals=false", "--data.pose_probability=0"):
+    for switch in (
+        "--model.network.joint_head=l2",
+        "--model.network.use_normals=false",
+        "--data.pose_probability=0",
+    ):
         assert switch in ablations
 
 
@@ -76,8 +88,12 @@ def test_group_file_composes_onto_the_quickstart(group_file, synthetic_shards, c
 def test_wandb_logger_resumes_the_slurm_job_id(synthetic_shards, capsys, monkeypatch):
     wandb = CONFIGS / "logger" / "wandb.yaml"
     monkeypatch.setenv("SLURM_JOB_ID", "777")
-    logger = printed_config([CONFIGS / "quickstart.yaml", wandb], synthetic_shards, capsys)["trainer"]["logger"]
+    logger = printed_config([CONFIGS / "quickstart.yaml", wandb], synthetic_shards, capsys)["trainer"][
+        "logger"
+    ]
     assert (logger["init_args"]["id"], logger["init_args"]["resume"]) == ("777", "allow")
     monkeypatch.delenv("SLURM_JOB_ID")
-    logger = printed_config([CONFIGS / "quickstart.yaml", wandb], synthetic_shards, capsys)["trainer"]["logger"]
+    logger = printed_config([CONFIGS / "quickstart.yaml", wandb], synthetic_shards, capsys)["trainer"][
+        "logger"
+    ]
     assert logger["init_args"]["id"] is None  # outside SLURM W&B picks a new id

@@ -1,6 +1,7 @@
 """Fits and tests on 2 and 3 gloo ranks on CPU, launched as `python -m rig_lightning ...` in a
 child process (Lightning's DDP re-runs sys.argv: inside pytest that would re-run pytest): the
 steps and metrics of several ranks, fewer validation samples than ranks, and SIGTERM."""
+
 from __future__ import annotations
 
 import csv
@@ -33,20 +34,36 @@ def free_port() -> int:
 
 
 def ddp_command(subcommand: str, args: list[str], ranks: int) -> list[str]:
-    return [sys.executable, "-m", "rig_lightning", subcommand, *args,
-            "--config", str(REPO / "configs" / "trainer" / "ddp_cpu.yaml"), f"--trainer.devices={ranks}",
-            "--trainer.callbacks+=probes.RankProbe"]
+    return [
+        sys.executable,
+        "-m",
+        "rig_lightning",
+        subcommand,
+        *args,
+        "--config",
+        str(REPO / "configs" / "trainer" / "ddp_cpu.yaml"),
+        f"--trainer.devices={ranks}",
+        "--trainer.callbacks+=probes.RankProbe",
+    ]
 
 
 def ddp_env(env: dict[str, str]) -> dict[str, str]:
     return {**env, "MASTER_ADDR": "127.0.0.1", "MASTER_PORT": str(free_port())}
 
 
-def start_ranks(subcommand: str, args: list[str], env: dict[str, str], ranks: int,
-                run_dir: Path) -> subprocess.Popen:
+def start_ranks(
+    subcommand: str, args: list[str], env: dict[str, str], ranks: int, run_dir: Path
+) -> subprocess.Popen:
     """Rank 0 in a child process of its own process group (Lightning starts the other ranks from it)."""
-    return subprocess.Popen(ddp_command(subcommand, args, ranks), cwd=run_dir, env=ddp_env(env), text=True,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
+    return subprocess.Popen(
+        ddp_command(subcommand, args, ranks),
+        cwd=run_dir,
+        env=ddp_env(env),
+        text=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        start_new_session=True,
+    )
 
 
 def end_ranks(child: subprocess.Popen) -> None:
@@ -57,8 +74,9 @@ def end_ranks(child: subprocess.Popen) -> None:
         pass
 
 
-def ddp_run(run_dir: Path, args: list[str], env: dict[str, str], subcommand: str = "fit",
-            ranks: int = 2) -> list[dict]:
+def ddp_run(
+    run_dir: Path, args: list[str], env: dict[str, str], subcommand: str = "fit", ranks: int = 2
+) -> list[dict]:
     """Run `subcommand` on `ranks` CPU ranks in a child process; the ranks' records (probes.RankProbe)."""
     child = start_ranks(subcommand, args, env, ranks, run_dir)
     try:
@@ -74,7 +92,9 @@ def shard_of(source: Path, count: int, path: Path) -> Path:
     samples = list(wds.WebDataset(str(source), shardshuffle=False, empty_check=False))[:count]
     with wds.TarWriter(str(path)) as writer:
         for sample in samples:
-            writer.write({key: value for key, value in sample.items() if key == "__key__" or not key.startswith("__")})
+            writer.write(
+                {key: value for key, value in sample.items() if key == "__key__" or not key.startswith("__")}
+            )
     return path
 
 
@@ -84,12 +104,19 @@ def assert_same_metrics(got: dict[str, float], expected: dict[str, float]) -> No
         assert got[key] == pytest.approx(value, rel=1e-6, abs=1e-9), key
 
 
-def test_two_rank_fit_steps_together_syncs_metrics_and_resumes(tmp_path, synthetic_shards, tiny_fit_args, clean_env):
+def test_two_rank_fit_steps_together_syncs_metrics_and_resumes(
+    tmp_path, synthetic_shards, tiny_fit_args, clean_env
+):
     # two validation shards (one per rank) so that the ranks validate on different shapes
     val = f"--data.val={synthetic_shards}/train-{{000000..000001}}.tar"
     first = ddp_run(tmp_path, [*tiny_fit_args(tmp_path, 2), val, "--model.generation_shapes=16"], clean_env)
     for record in first:
-        assert (record["world_size"], record["start_step"], record["batches"], record["end_step"]) == (2, 0, 2, 2)
+        assert (record["world_size"], record["start_step"], record["batches"], record["end_step"]) == (
+            2,
+            0,
+            2,
+            2,
+        )
     assert first[0]["val_shapes"] > 0 and first[1]["val_shapes"] > 0
     # torchmetrics summed over both ranks: every rank logs the count of all shapes it did not see
     total = first[0]["val_shapes"] + first[1]["val_shapes"]
@@ -99,15 +126,22 @@ def test_two_rank_fit_steps_together_syncs_metrics_and_resumes(tmp_path, synthet
     checkpoint = torch.load(tmp_path / "checkpoints" / "last.ckpt", map_location="cpu", weights_only=False)
     assert checkpoint["global_step"] == 2
 
-    resumed = ddp_run(tmp_path, [*tiny_fit_args(tmp_path, 4), val, "--ckpt_path=last", "--change_budget=true"],
-                      clean_env)
+    resumed = ddp_run(
+        tmp_path, [*tiny_fit_args(tmp_path, 4), val, "--ckpt_path=last", "--change_budget=true"], clean_env
+    )
     for record in resumed:
-        assert (record["world_size"], record["start_step"], record["batches"], record["end_step"]) == (2, 2, 2, 4)
+        assert (record["world_size"], record["start_step"], record["batches"], record["end_step"]) == (
+            2,
+            2,
+            2,
+            4,
+        )
     assert resumed[0]["weights_sum"] == resumed[1]["weights_sum"]
 
 
 def test_ranks_without_validation_or_test_samples_finish_with_one_process_metrics(
-        tmp_path, synthetic_shards, tiny_fit_args, clean_env):
+    tmp_path, synthetic_shards, tiny_fit_args, clean_env
+):
     """One validation sample for 2 ranks (the docs' small data makes one validation shard),
     two test samples for 3 ranks; batches of one shape, so that a shape is rigged the same way
     whatever else its batch holds."""
@@ -115,8 +149,13 @@ def test_ranks_without_validation_or_test_samples_finish_with_one_process_metric
     test = shard_of(synthetic_shards / "test-000000.tar", 2, tmp_path / "two-test.tar")
 
     def args(run: Path) -> list[str]:
-        return [*tiny_fit_args(run, 2), f"--data.val={val}", f"--data.test={test}", "--data.batch_size=1",
-                "--model.generation_shapes=8"]
+        return [
+            *tiny_fit_args(run, 2),
+            f"--data.val={val}",
+            f"--data.test={test}",
+            "--data.batch_size=1",
+            "--model.generation_shapes=8",
+        ]
 
     fit = ddp_run(tmp_path, args(tmp_path), clean_env)
     assert [record["val_shapes"] for record in fit] == [1, 0]
@@ -131,7 +170,9 @@ def test_ranks_without_validation_or_test_samples_finish_with_one_process_metric
     validated = cli_main(["validate", *args(one), f"--ckpt_path={last}"]).trainer.callback_metrics
     assert_same_metrics(fit[0]["logged"], {k: float(v) for k, v in validated.items() if k.startswith("val/")})
     single_test = cli_main(["test", *args(one), f"--ckpt_path={last}"]).trainer.callback_metrics
-    assert_same_metrics(tested[0]["logged"], {k: float(v) for k, v in single_test.items() if k.startswith("test/")})
+    assert_same_metrics(
+        tested[0]["logged"], {k: float(v) for k, v in single_test.items() if k.startswith("test/")}
+    )
     assert tested[0]["logged"]["test/num_shapes"] == 2
 
 
@@ -155,13 +196,20 @@ def alive(pid: int) -> bool:
 @pytest.mark.timeout(CHILD_LIMIT_S + 600)
 def test_sigterm_during_validation_ends_every_rank(tmp_path, synthetic_shards, tiny_fit_args, clean_env):
     # one validation shard of 8 shapes, 4 per rank, each batch (of one) held 2 s by SlowValidation
-    args = [*tiny_fit_args(tmp_path, 4), f"--data.val={synthetic_shards}/train-000000.tar", "--data.batch_size=1",
-            "--trainer.callbacks+=probes.SlowValidation"]
+    args = [
+        *tiny_fit_args(tmp_path, 4),
+        f"--data.val={synthetic_shards}/train-000000.tar",
+        "--data.batch_size=1",
+        "--trainer.callbacks+=probes.SlowValidation",
+    ]
     child = start_ranks("fit", args, clean_env, 2, tmp_path)
     markers = [tmp_path / f"validating{rank}" for rank in (0, 1)]
     try:
-        wait_for(lambda: all(marker.exists() for marker in markers), CHILD_LIMIT_S,
-                 "both ranks to start validating")
+        wait_for(
+            lambda: all(marker.exists() for marker in markers),
+            CHILD_LIMIT_S,
+            "both ranks to start validating",
+        )
         pids = [int(marker.read_text()) for marker in markers]
         assert pids[0] == child.pid
         child.send_signal(signal.SIGTERM)  # to rank 0 only, as `kill PID` does
@@ -172,5 +220,7 @@ def test_sigterm_during_validation_ends_every_rank(tmp_path, synthetic_shards, t
     assert child.returncode == 128 + signal.SIGTERM, stderr[-4000:]
     assert "SIGTERM received: every rank stops here" in stderr
     [log] = (tmp_path / "quickstart").glob("version_*/metrics.csv")
-    assert not [row for row in csv.DictReader(log.open()) if row.get("val/loss")]  # the cut pass is not logged
+    assert not [
+        row for row in csv.DictReader(log.open()) if row.get("val/loss")
+    ]  # the cut pass is not logged
     assert not (tmp_path / "checkpoints").exists()  # nor checkpointed

@@ -2,6 +2,7 @@
 reads is the folder the README's `rig-data` lines write, a `rig-data stats` shard range is the one
 `rig-data synth` writes, and a resume line repeats the budget its run was started with (else
 `fit --ckpt_path` refuses it; docs/training.md, "Resuming")."""
+
 from __future__ import annotations
 
 import math
@@ -73,8 +74,11 @@ def config_data(config: Path) -> set[str]:
 
 @pytest.mark.parametrize("doc", DOCS, ids=lambda path: path.name)
 def test_stats_ranges_are_the_shards_synth_writes(doc):
-    written = {option(words, "--out"): synth_train_shards(words)
-               for words in commands(doc) if words[:2] == ["rig-data", "synth"]}
+    written = {
+        option(words, "--out"): synth_train_shards(words)
+        for words in commands(doc)
+        if words[:2] == ["rig-data", "synth"]
+    }
     for words in commands(doc):
         if words[:2] == ["rig-data", "stats"]:
             match = re.fullmatch(r"(.+)/train-\{000000\.\.(\d{6})\}\.tar", words[2])
@@ -84,8 +88,11 @@ def test_stats_ranges_are_the_shards_synth_writes(doc):
 
 def test_the_readme_writes_the_data_its_configs_read():
     readme = commands(REPO / "README.md")
-    written = {option(words, "--out") for words in readme if words[:2] in (["rig-data", "synth"],
-                                                                             ["rig-data", "convert"])}
+    written = {
+        option(words, "--out")
+        for words in readme
+        if words[:2] in (["rig-data", "synth"], ["rig-data", "convert"])
+    }
     for words in readme:
         if words[:1] == ["rig-lightning"] and words[1] in ("fit", "validate", "test", "predict"):
             assert config_data(REPO / option(words[:4], "--config")) <= written, " ".join(words)

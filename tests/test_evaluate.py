@@ -1,4 +1,5 @@
 """`rig-lightning evaluate`: its averages equal the functional metrics computed shape by shape."""
+
 from __future__ import annotations
 
 import json
@@ -11,11 +12,11 @@ import torch
 from rig_lightning.__main__ import main
 from rig_lightning.data import ExampleConfig, collate
 from rig_lightning.data.examples import key_generator, make_example
-from rig_lightning.model_files import load_model
+from rig_lightning.inference import vertex_normals
 from rig_lightning.io.shards import decode_sample
 from rig_lightning.metrics import functional as F
 from rig_lightning.model import Skeleton
-from rig_lightning.inference import vertex_normals
+from rig_lightning.model_files import load_model
 
 MAX_JOINTS = 8  # generated joints: keeps the untrained tiny model quick
 
@@ -41,16 +42,21 @@ def expected_metrics(model, shard, seed):
     batch = collate(examples, model.config.max_joints)
     points, normals = batch["points"], batch["normals"]
     with torch.inference_mode():
-        predicted = model.generate(points, normals, max_joints=MAX_JOINTS,
-                                   generator=torch.Generator().manual_seed(seed))
+        predicted = model.generate(
+            points, normals, max_joints=MAX_JOINTS, generator=torch.Generator().manual_seed(seed)
+        )
         gt = [(torch.from_numpy(e.joints), torch.from_numpy(e.parents)) for e in examples]
         parents = model.predict_parents(points, normals, [j for j, _ in gt])
         rows = []
         for i, (asset, example) in enumerate(zip(assets, examples)):
             vertices = asset.vertices  # shards are in the metric frame
-            (weights,) = model.skin_weights(points[i : i + 1], normals[i : i + 1], [Skeleton(*gt[i])],
-                                        query=[torch.from_numpy(vertices)],
-                                        query_normals=[torch.from_numpy(vertex_normals(vertices, asset.faces))])
+            (weights,) = model.skin_weights(
+                points[i : i + 1],
+                normals[i : i + 1],
+                [Skeleton(*gt[i])],
+                query=[torch.from_numpy(vertices)],
+                query_normals=[torch.from_numpy(vertex_normals(vertices, asset.faces))],
+            )
             gj, gp = example.joints, example.parents
             row = F.skeleton_scores(predicted[i].joints, predicted[i].parents, gj, gp, example.feature_size)
             row["predicted_joints"] = len(predicted[i].joints)
@@ -66,8 +72,25 @@ def expected_metrics(model, shard, seed):
 
 def test_evaluate_equals_the_functional_metrics(tiny_model_dir, synthetic_shards, tmp_path, capsys):
     out = tmp_path / "eval"
-    code = main(["evaluate", "--model", str(tiny_model_dir), "--data", str(synthetic_shards), "--out", str(out),
-                 "--max_joints", str(MAX_JOINTS), "--batch_size", "16", "--seed", "3", "--gallery", "2"])
+    code = main(
+        [
+            "evaluate",
+            "--model",
+            str(tiny_model_dir),
+            "--data",
+            str(synthetic_shards),
+            "--out",
+            str(out),
+            "--max_joints",
+            str(MAX_JOINTS),
+            "--batch_size",
+            "16",
+            "--seed",
+            "3",
+            "--gallery",
+            "2",
+        ]
+    )
     assert code == 0
     assert "3/3 [" in capsys.readouterr().err  # the progress bar's total: the 3 test shapes of index.json
     report = json.loads((out / "metrics.json").read_text())
@@ -75,8 +98,19 @@ def test_evaluate_equals_the_functional_metrics(tiny_model_dir, synthetic_shards
     assert report["num_shapes"] == count == 3 and report["num_invalid"] == 0
     for key, value in want.items():
         assert report[key] == pytest.approx(value, rel=1e-4, abs=1e-6), key
-    for key in ("iou", "precision", "recall", "cd_j2j", "cd_j2b", "cd_b2b", "connectivity_accuracy",
-                "edit_distance", "skin_precision", "skin_recall", "skin_avg_l1"):  # INTERFACE.md's keys
+    for key in (
+        "iou",
+        "precision",
+        "recall",
+        "cd_j2j",
+        "cd_j2b",
+        "cd_b2b",
+        "connectivity_accuracy",
+        "edit_distance",
+        "skin_precision",
+        "skin_recall",
+        "skin_avg_l1",
+    ):  # INTERFACE.md's keys
         assert key in report
     assert report["settings"]["split"] == "test" and report["skipped"] == {}
     assert report["settings"]["sampling_steps"] == 5  # the tiny model of conftest.py
@@ -86,7 +120,17 @@ def test_evaluate_equals_the_functional_metrics(tiny_model_dir, synthetic_shards
 
 
 def test_missing_data_is_one_clear_line(tiny_model_dir, tmp_path, capsys):
-    code = main(["evaluate", "--model", str(tiny_model_dir), "--data", str(tmp_path / "nothing"), "--out", str(tmp_path)])
+    code = main(
+        [
+            "evaluate",
+            "--model",
+            str(tiny_model_dir),
+            "--data",
+            str(tmp_path / "nothing"),
+            "--out",
+            str(tmp_path),
+        ]
+    )
     assert code == 2
     assert capsys.readouterr().err.strip() == (
         f"rig-lightning evaluate: shard '{tmp_path / 'nothing'}' does not exist"

@@ -1,4 +1,5 @@
 """`rig-lightning export` and `load_model`: checkpoint -> plain model folder -> the same network."""
+
 from __future__ import annotations
 
 import json
@@ -11,13 +12,18 @@ from lightning.pytorch.callbacks import EMAWeightAveraging, ModelCheckpoint
 
 from rig_lightning.__main__ import main
 from rig_lightning.data import RigDataModule
+from rig_lightning.model import RigAnything, RigAnythingConfig
 from rig_lightning.model_files import (
-    CONFIG_FILE, GENERATION_FILE, WEIGHTS_FILE, GenerationSettings, ModelError, load_model, read_checkpoint,
+    CONFIG_FILE,
+    GENERATION_FILE,
+    WEIGHTS_FILE,
+    GenerationSettings,
+    ModelError,
+    load_model,
+    read_checkpoint,
     save_model,
 )
-from rig_lightning.model import RigAnything, RigAnythingConfig
 from rig_lightning.training import RigLightningModule
-
 
 pytestmark = pytest.mark.usefixtures("single_thread")
 
@@ -28,15 +34,28 @@ def ema_checkpoint(synthetic_shards, tmp_path_factory):
     weights) a 3-step fit of the tiny network with EMA weight averaging."""
     torch.manual_seed(0)
     network = RigAnythingConfig.from_preset("tiny", sampling_steps=5)
-    module = RigLightningModule(network=network, warmup_steps=1, lr=1e-2, temperature=0.2,
-                                pointer_temperature=0.6, num_samples=3)
-    data = RigDataModule(train=str(synthetic_shards), num_points=64, batch_size=2, num_workers=0,
-                         batches_per_epoch=3, pose_probability=0.0)
+    module = RigLightningModule(
+        network=network, warmup_steps=1, lr=1e-2, temperature=0.2, pointer_temperature=0.6, num_samples=3
+    )
+    data = RigDataModule(
+        train=str(synthetic_shards),
+        num_points=64,
+        batch_size=2,
+        num_workers=0,
+        batches_per_epoch=3,
+        pose_probability=0.0,
+    )
     folder = tmp_path_factory.mktemp("fit")
     saver = ModelCheckpoint(dirpath=folder, filename="step3", every_n_train_steps=3)
-    trainer = L.Trainer(max_steps=3, accelerator="cpu", logger=False, enable_progress_bar=False,
-                        enable_model_summary=False, limit_val_batches=0,
-                        callbacks=[EMAWeightAveraging(decay=0.5), saver])
+    trainer = L.Trainer(
+        max_steps=3,
+        accelerator="cpu",
+        logger=False,
+        enable_progress_bar=False,
+        enable_model_summary=False,
+        limit_val_batches=0,
+        callbacks=[EMAWeightAveraging(decay=0.5), saver],
+    )
     trainer.fit(module, datamodule=data)
     return folder / "step3.ckpt"
 
@@ -47,7 +66,9 @@ def test_export_load_generate_equals_the_checkpoint_network(ema_checkpoint, tmp_
     assert sorted(p.name for p in out.iterdir()) == ["README.md", CONFIG_FILE, GENERATION_FILE, WEIGHTS_FILE]
 
     exported = load_model(out)
-    reference = RigLightningModule.load_from_checkpoint(ema_checkpoint, map_location="cpu", weights_only=False).network.eval()
+    reference = RigLightningModule.load_from_checkpoint(
+        ema_checkpoint, map_location="cpu", weights_only=False
+    ).network.eval()
     points = torch.rand(2, 64, 3) - 0.5
     normals = torch.nn.functional.normalize(torch.randn(2, 64, 3), dim=-1)
     got, want = (
@@ -57,14 +78,23 @@ def test_export_load_generate_equals_the_checkpoint_network(ema_checkpoint, tmp_
     for a, b in zip(got, want):
         torch.testing.assert_close(a.joints, b.joints, rtol=0, atol=0)
         assert a.parents.tolist() == b.parents.tolist()
-    assert json.loads((out / CONFIG_FILE).read_text()) == asdict(RigAnythingConfig.from_preset("tiny", sampling_steps=5))
+    assert json.loads((out / CONFIG_FILE).read_text()) == asdict(
+        RigAnythingConfig.from_preset("tiny", sampling_steps=5)
+    )
 
 
 def test_the_export_carries_the_generation_settings_of_validation(ema_checkpoint, tmp_path):
     main(["export", "--ckpt", str(ema_checkpoint), "--out", str(tmp_path)])
     assert json.loads((tmp_path / GENERATION_FILE).read_text()) == {
-        "temperature": 0.2, "pointer_temperature": 0.6, "num_samples": 3}
-    assert load_model(tmp_path).generation == load_model(ema_checkpoint).generation == GenerationSettings(0.2, 0.6, 3)
+        "temperature": 0.2,
+        "pointer_temperature": 0.6,
+        "num_samples": 3,
+    }
+    assert (
+        load_model(tmp_path).generation
+        == load_model(ema_checkpoint).generation
+        == GenerationSettings(0.2, 0.6, 3)
+    )
     card = (tmp_path / "README.md").read_text()
     assert "## Generation (generation.json)" in card
     assert "| `temperature` | 0.2 |" in card and "| `num_samples` | 3 |" in card
@@ -75,9 +105,12 @@ def test_the_exported_weights_are_the_ema_weights(ema_checkpoint, tmp_path):
     assert "current_model_state" in checkpoint  # EMAWeightAveraging moved the live weights there
     main(["export", "--ckpt", str(ema_checkpoint), "--out", str(tmp_path)])
     state = load_model(tmp_path).state_dict()
-    ema = {k[len("network."):]: v for k, v in checkpoint["state_dict"].items() if k.startswith("network.")}
-    live = {k[len("network."):]: v for k, v in checkpoint["current_model_state"].items()
-            if k.startswith("network.")}
+    ema = {k[len("network.") :]: v for k, v in checkpoint["state_dict"].items() if k.startswith("network.")}
+    live = {
+        k[len("network.") :]: v
+        for k, v in checkpoint["current_model_state"].items()
+        if k.startswith("network.")
+    }
     assert state.keys() == ema.keys()
     for key in state:
         torch.testing.assert_close(state[key], ema[key], rtol=0, atol=0)
@@ -117,7 +150,10 @@ def test_refuses_a_non_empty_folder_unless_overwrite(ema_checkpoint, tmp_path, c
 
 def test_a_missing_or_foreign_checkpoint_is_one_clear_line(tmp_path, capsys):
     assert main(["export", "--ckpt", str(tmp_path / "nope.ckpt"), "--out", str(tmp_path / "m")]) == 2
-    assert capsys.readouterr().err.strip() == f"rig-lightning export: {tmp_path / 'nope.ckpt'}: no such checkpoint file"
+    assert (
+        capsys.readouterr().err.strip()
+        == f"rig-lightning export: {tmp_path / 'nope.ckpt'}: no such checkpoint file"
+    )
     foreign = tmp_path / "other.ckpt"
     torch.save({"state_dict": {"encoder.weight": torch.zeros(2)}, "hyper_parameters": {}}, foreign)
     assert main(["export", "--ckpt", str(foreign), "--out", str(tmp_path / "m")]) == 2
@@ -130,7 +166,10 @@ def test_a_missing_or_foreign_checkpoint_is_one_clear_line(tmp_path, capsys):
         ({}, "not an exported model folder (no config.json)"),
         ({CONFIG_FILE: "{not json"}, "config.json: not readable JSON"),
         ({CONFIG_FILE: '{"width": 64, "colour": 1}'}, "unknown network config fields ['colour']"),
-        ({CONFIG_FILE: '{"width": 65, "heads": 2}'}, "invalid network config (width 65 is not divisible by heads 2)"),
+        (
+            {CONFIG_FILE: '{"width": 65, "heads": 2}'},
+            "invalid network config (width 65 is not divisible by heads 2)",
+        ),
     ],
 )
 def test_broken_model_folders_name_the_problem(tmp_path, files, message):

@@ -1,5 +1,6 @@
 """A model's generation settings (generation.json) reach the sampler of `rig`, `evaluate` and
 `rig_mesh`; explicit arguments win; a folder without them samples as before (1.0, 4 or 1)."""
+
 from __future__ import annotations
 
 import json
@@ -12,8 +13,8 @@ import trimesh
 
 import rig_lightning
 from rig_lightning.__main__ import main
-from rig_lightning.model_files import GENERATION_FILE, GenerationSettings, ModelError, load_model, save_model
 from rig_lightning.model import RigAnything
+from rig_lightning.model_files import GENERATION_FILE, GenerationSettings, ModelError, load_model, save_model
 
 pytestmark = pytest.mark.usefixtures("single_thread")
 
@@ -54,24 +55,44 @@ def mesh_file(tmp_path):
 def test_a_folder_and_a_checkpoint_carry_their_settings(model_dirs, tmp_path):
     with_settings, without = model_dirs
     assert json.loads((with_settings / GENERATION_FILE).read_text()) == {
-        "temperature": 0.2, "pointer_temperature": 0.6, "num_samples": 3}
+        "temperature": 0.2,
+        "pointer_temperature": 0.6,
+        "num_samples": 3,
+    }
     assert load_model(with_settings).generation == SETTINGS
     assert load_model(without).generation == GenerationSettings(1.0, None, None)
     network = load_model(with_settings)
     checkpoint = tmp_path / "run.ckpt"
-    torch.save({"state_dict": {f"network.{k}": v for k, v in network.state_dict().items()},
-                "hyper_parameters": {"network": network.config, "temperature": 0.3, "num_samples": 2}}, checkpoint)
+    torch.save(
+        {
+            "state_dict": {f"network.{k}": v for k, v in network.state_dict().items()},
+            "hyper_parameters": {"network": network.config, "temperature": 0.3, "num_samples": 2},
+        },
+        checkpoint,
+    )
     assert load_model(checkpoint).generation == GenerationSettings(0.3, None, 2)
 
 
-@pytest.mark.parametrize(("args", "want"), [
-    ([], (0.2, 0.6, 3)),  # the model's
-    (["--temperature", "0.5", "--samples", "2"], (0.5, 0.6, 2)),  # each argument given wins
-    (["--pointer_temperature", "0"], (0.2, 0.0, 3)),
-])
+@pytest.mark.parametrize(
+    ("args", "want"),
+    [
+        ([], (0.2, 0.6, 3)),  # the model's
+        (["--temperature", "0.5", "--samples", "2"], (0.5, 0.6, 2)),  # each argument given wins
+        (["--pointer_temperature", "0"], (0.2, 0.0, 3)),
+    ],
+)
 def test_rig_samples_with_the_model_settings_unless_told(model_dirs, tmp_path, sampler_calls, args, want):
-    command = ["rig", str(mesh_file(tmp_path)), "--out", str(tmp_path / "out"), "--model", str(model_dirs[0]),
-               "--max_joints", "2", *args]
+    command = [
+        "rig",
+        str(mesh_file(tmp_path)),
+        "--out",
+        str(tmp_path / "out"),
+        "--model",
+        str(model_dirs[0]),
+        "--max_joints",
+        "2",
+        *args,
+    ]
     assert main(command) == 0
     assert sampler_calls == [want]
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())["settings"]
@@ -79,8 +100,16 @@ def test_rig_samples_with_the_model_settings_unless_told(model_dirs, tmp_path, s
 
 
 def test_a_model_without_settings_rigs_as_before(model_dirs, tmp_path, sampler_calls):
-    command = ["rig", str(mesh_file(tmp_path)), "--out", str(tmp_path / "out"), "--model", str(model_dirs[1]),
-               "--max_joints", "2"]
+    command = [
+        "rig",
+        str(mesh_file(tmp_path)),
+        "--out",
+        str(tmp_path / "out"),
+        "--model",
+        str(model_dirs[1]),
+        "--max_joints",
+        "2",
+    ]
     assert main(command) == 0
     assert sampler_calls == [(1.0, None, 4)]
 
@@ -88,8 +117,21 @@ def test_a_model_without_settings_rigs_as_before(model_dirs, tmp_path, sampler_c
 def test_evaluate_samples_with_the_model_settings(model_dirs, synthetic_shards, tmp_path, sampler_calls):
     for folder, want in zip(model_dirs, [(0.2, 0.6, 3), (1.0, None, 1)]):
         sampler_calls.clear()
-        command = ["evaluate", "--model", str(folder), "--data", str(synthetic_shards), "--out",
-                   str(tmp_path / folder.name), "--max_joints", "2", "--batch_size", "16", "--gallery", "0"]
+        command = [
+            "evaluate",
+            "--model",
+            str(folder),
+            "--data",
+            str(synthetic_shards),
+            "--out",
+            str(tmp_path / folder.name),
+            "--max_joints",
+            "2",
+            "--batch_size",
+            "16",
+            "--gallery",
+            "0",
+        ]
         assert main(command) == 0
         assert set(sampler_calls) == {want}
         settings = json.loads((tmp_path / folder.name / "metrics.json").read_text())["settings"]
@@ -99,18 +141,22 @@ def test_evaluate_samples_with_the_model_settings(model_dirs, synthetic_shards, 
 def test_rig_mesh_uses_the_settings_of_a_path_or_a_loaded_model(model_dirs, sampler_calls):
     mesh = trimesh.creation.capsule(height=1.0, radius=0.2, count=[6, 6])
     by_path = rig_lightning.rig_mesh(mesh.vertices, mesh.faces, model=str(model_dirs[0]), max_joints=2)
-    by_object = rig_lightning.rig_mesh(mesh.vertices, mesh.faces, model=rig_lightning.load_model(str(model_dirs[0])),
-                                       max_joints=2)
+    by_object = rig_lightning.rig_mesh(
+        mesh.vertices, mesh.faces, model=rig_lightning.load_model(str(model_dirs[0])), max_joints=2
+    )
     rig_lightning.rig_mesh(mesh.vertices, mesh.faces, model=str(model_dirs[0]), max_joints=2, temperature=0.0)
     assert sampler_calls == [(0.2, 0.6, 3), (0.2, 0.6, 3), (0.0, 0.6, 3)]
     np.testing.assert_array_equal(by_path.joints, by_object.joints)
 
 
-@pytest.mark.parametrize(("text", "message"), [
-    ('{"temperature": 0.2, "top_k": 5}', "unknown generation settings ['top_k']"),
-    ('{"num_samples": 0}', "generation settings need temperatures >= 0 and num_samples >= 1"),
-    ("[0.2]", "expected a JSON object"),
-])
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ('{"temperature": 0.2, "top_k": 5}', "unknown generation settings ['top_k']"),
+        ('{"num_samples": 0}', "generation settings need temperatures >= 0 and num_samples >= 1"),
+        ("[0.2]", "expected a JSON object"),
+    ],
+)
 def test_a_broken_generation_file_names_itself(model_dirs, tmp_path, text, message):
     save_model(load_model(model_dirs[1]), tmp_path)
     (tmp_path / GENERATION_FILE).write_text(text)

@@ -1,4 +1,5 @@
 """`rig-lightning` dispatch: typed subcommands, LightningCLI for the rest, the shipped model."""
+
 from __future__ import annotations
 
 import subprocess
@@ -8,8 +9,8 @@ from pathlib import Path
 import pytest
 
 from rig_lightning import __main__ as entry
-from rig_lightning.model_files import save_model
 from rig_lightning.model import RigAnything
+from rig_lightning.model_files import save_model
 
 
 def test_lightning_subcommands_go_to_lightning_cli(monkeypatch):
@@ -20,8 +21,13 @@ def test_lightning_subcommands_go_to_lightning_cli(monkeypatch):
 
 
 def test_the_command_line_follows_the_signature(tmp_path):
-    def command(inputs: list[str], out: str | Path, max_joints: int = 64, model: str | None = None,
-                overwrite: bool = False) -> int:
+    def command(
+        inputs: list[str],
+        out: str | Path,
+        max_joints: int = 64,
+        model: str | None = None,
+        overwrite: bool = False,
+    ) -> int:
         """Do it.
 
         Args:
@@ -33,8 +39,14 @@ def test_the_command_line_follows_the_signature(tmp_path):
 
     parser = entry.command_parser("rig", command)  # `rig` takes its inputs without a flag
     args = parser.parse_args(["a.obj", "b", "--out", "o", "--max_joints", "5", "--overwrite"]).as_dict()
-    assert args == {"config": None, "inputs": ["a.obj", "b"], "out": "o", "max_joints": 5, "model": None,
-                    "overwrite": True}
+    assert args == {
+        "config": None,
+        "inputs": ["a.obj", "b"],
+        "out": "o",
+        "max_joints": 5,
+        "model": None,
+        "overwrite": True,
+    }
     assert parser.parse_args(["a", "--out", "o"]).max_joints == 64
     assert parser.parse_args(["a", "--out", "o", "--overwrite", "--no_overwrite"]).overwrite is False
     shown = " ".join(parser.format_help().split())
@@ -52,12 +64,21 @@ def test_the_overview_lists_every_subcommand_on_one_line(capsys):
         assert len(line.split()) > 2, line  # the name and what it does
 
 
-@pytest.mark.parametrize(("argv", "message"), [
-    (["rig", "a.obj"], "the following arguments are required: out"),
-    (["rig", "a.obj", "--out", "o", "--max_joints", "many"], 'Parser key "max_joints": Expected a <class \'int\'>'),
-    (["export", "--ckpt", "a.ckpt", "--out", "o", "--dtype", "float8"], 'Parser key "dtype"'),
-    (["evaluate", "--data", "d", "--out", "o", "--colour", "red"], "unrecognized arguments: --colour red"),
-])
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["rig", "a.obj"], "the following arguments are required: out"),
+        (
+            ["rig", "a.obj", "--out", "o", "--max_joints", "many"],
+            "Parser key \"max_joints\": Expected a <class 'int'>",
+        ),
+        (["export", "--ckpt", "a.ckpt", "--out", "o", "--dtype", "float8"], 'Parser key "dtype"'),
+        (
+            ["evaluate", "--data", "d", "--out", "o", "--colour", "red"],
+            "unrecognized arguments: --colour red",
+        ),
+    ],
+)
 def test_a_bad_option_is_one_line_naming_it(argv, message, capsys):
     assert entry.main(argv) == 2
     [line] = capsys.readouterr().err.splitlines()
@@ -75,7 +96,9 @@ def test_without_a_shipped_model_rig_says_so_in_one_line(monkeypatch, tmp_path, 
 def test_the_shipped_model_is_the_default(monkeypatch, tmp_path):
     save_model(RigAnything.from_preset("tiny", sampling_steps=2), tmp_path / "shipped")
     monkeypatch.setattr("rig_lightning.model_files.shipped_model_dir", lambda: tmp_path / "shipped")
-    (tmp_path / "a.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 2 3\nf 1 2 4\nf 1 3 4\nf 2 3 4\n")
+    (tmp_path / "a.obj").write_text(
+        "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 2 3\nf 1 2 4\nf 1 3 4\nf 2 3 4\n"
+    )
     args = ["rig", str(tmp_path / "a.obj"), "--out", str(tmp_path / "out"), "--max_joints", "2"]
     assert entry.main(args) == 0
     assert (tmp_path / "out" / "a.glb").is_file()
@@ -83,9 +106,20 @@ def test_the_shipped_model_is_the_default(monkeypatch, tmp_path):
 
 def test_the_console_script_prints_no_traceback(tmp_path):
     result = subprocess.run(
-        [sys.executable, "-m", "rig_lightning", "rig", "x.obj", "--out", str(tmp_path), "--model",
-         str(tmp_path / "none")],
-        capture_output=True, text=True, timeout=120,
+        [
+            sys.executable,
+            "-m",
+            "rig_lightning",
+            "rig",
+            "x.obj",
+            "--out",
+            str(tmp_path),
+            "--model",
+            str(tmp_path / "none"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
     )
     assert result.returncode == 2
     assert result.stderr == f"rig-lightning rig: {tmp_path / 'none'}: no such model folder or checkpoint\n"

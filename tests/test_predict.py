@@ -1,5 +1,6 @@
 """`rig-lightning predict`: per test asset a skinned GLB of its mesh and a RigNet txt of the same rig,
 and predictions.json with each asset's joint count or error (`callbacks.RigWriter`)."""
+
 from __future__ import annotations
 
 import json
@@ -31,7 +32,9 @@ def shard_assets(shards) -> dict:
     return {key: decode_sample(sample) for key, sample in samples.items()}
 
 
-def test_predict_writes_a_rigged_glb_and_a_rignet_txt_per_test_asset(tmp_path, tiny_fit_args, synthetic_shards):
+def test_predict_writes_a_rigged_glb_and_a_rignet_txt_per_test_asset(
+    tmp_path, tiny_fit_args, synthetic_shards
+):
     run = tmp_path / "run"
     module = cli_main(tiny_fit_args(run, 1), run=False).model  # the network the config builds
     checkpoint = tmp_path / "tiny.ckpt"
@@ -62,9 +65,15 @@ def test_predict_writes_a_rigged_glb_and_a_rignet_txt_per_test_asset(tmp_path, t
 def test_a_failing_asset_is_recorded_and_the_others_written(tmp_path, capsys):
     vertices = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], np.float32)
     faces = np.array([[0, 1, 2], [0, 1, 3], [0, 2, 3], [1, 2, 3]])
-    good = {"key": "good", "joints": np.zeros((2, 3), np.float32), "parents": np.array([-1, 0]),
-            "vertices": vertices, "faces": faces, "vertex_normals": np.zeros((4, 3), np.float32),
-            "weights": np.full((4, 2), 0.5, np.float32)}
+    good = {
+        "key": "good",
+        "joints": np.zeros((2, 3), np.float32),
+        "parents": np.array([-1, 0]),
+        "vertices": vertices,
+        "faces": faces,
+        "vertex_normals": np.zeros((4, 3), np.float32),
+        "weights": np.full((4, 2), 0.5, np.float32),
+    }
     cycle = {**good, "key": "cycle", "parents": np.array([1, 0])}  # no root: not a tree
     writer = RigWriter(output_dir=str(tmp_path))
     trainer = SimpleNamespace(world_size=1, global_rank=0, default_root_dir=str(tmp_path / "unused"))
@@ -74,7 +83,13 @@ def test_a_failing_asset_is_recorded_and_the_others_written(tmp_path, capsys):
     summary = json.loads((tmp_path / "predictions.json").read_text())
     assert summary["written"] == 1 and summary["failed"] == 1
     failed, written = summary["assets"]
-    assert failed == {"key": "cycle", "joints": 2,
-                      "error": "cycle: the skeleton must have exactly one root, found 0"}
+    assert failed == {
+        "key": "cycle",
+        "joints": 2,
+        "error": "cycle: the skeleton must have exactly one root, found 0",
+    }
     assert written["outputs"]["glb"] == str(tmp_path / "good.glb") and (tmp_path / "good_rig.txt").is_file()
-    assert capsys.readouterr().err == "rig-lightning predict: cycle: the skeleton must have exactly one root, found 0\n"
+    assert (
+        capsys.readouterr().err
+        == "rig-lightning predict: cycle: the skeleton must have exactly one root, found 0\n"
+    )

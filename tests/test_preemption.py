@@ -1,6 +1,7 @@
 """The signal watchdog of `rig_lightning.preemption`: a process whose main thread never reaches
 the point where the ranks act on a stop signal still ends, after the grace time or at once on a
 second signal (the 2-rank stop itself: tests/test_ddp.py, tests/data/test_eval_loader.py)."""
+
 from __future__ import annotations
 
 import signal
@@ -21,19 +22,23 @@ os.read(read, 1)  # the main thread never comes back: its handler notes the sign
 
 
 def stuck_process(grace_s: float) -> subprocess.Popen:
-    child = subprocess.Popen([sys.executable, "-c", STUCK, str(grace_s)], stdout=subprocess.PIPE,
-                             stderr=subprocess.PIPE, text=True)
+    child = subprocess.Popen(
+        [sys.executable, "-c", STUCK, str(grace_s)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
     assert child.stdout.readline() == "ready\n", child.stderr.read()
     return child
 
 
-@pytest.mark.parametrize("signals, grace_s, says", [
-    ([signal.SIGTERM], 1.0, "did not stop within 1 s of"),
-    # a second stop signal: no waiting for the grace time (two of the same kind sent at once
-    # would merge into one, as the kernel keeps one pending signal of each kind; of two kinds,
-    # either may be handled first)
-    ([signal.SIGINT, signal.SIGTERM], 3600.0, "got a second"),
-])
+@pytest.mark.parametrize(
+    "signals, grace_s, says",
+    [
+        ([signal.SIGTERM], 1.0, "did not stop within 1 s of"),
+        # a second stop signal: no waiting for the grace time (two of the same kind sent at once
+        # would merge into one, as the kernel keeps one pending signal of each kind; of two kinds,
+        # either may be handled first)
+        ([signal.SIGINT, signal.SIGTERM], 3600.0, "got a second"),
+    ],
+)
 def test_a_stuck_process_ends_after_a_stop_signal(signals, grace_s, says):
     child = stuck_process(grace_s)
     try:

@@ -1,4 +1,5 @@
 """Tests of the rig data model: validation, BFS, FK/LBS, pose augmentation, frames."""
+
 import itertools
 
 import numpy as np
@@ -124,7 +125,9 @@ def test_forward_kinematics_on_a_hand_computed_chain():
     rotations = np.tile(np.eye(3), (3, 1, 1))
     rotations[1] = axis_angle_matrices(np.array([[0.0, 0, 1]]), np.array([np.pi / 2]))[0]
     transforms = forward_kinematics(joints, np.array([-1, 0, 1]), rotations)
-    np.testing.assert_allclose(posed_joints(joints, transforms), [[0, 0, 0], [1, 0, 0], [1, 1, 0]], atol=1e-12)
+    np.testing.assert_allclose(
+        posed_joints(joints, transforms), [[0, 0, 0], [1, 0, 0], [1, 1, 0]], atol=1e-12
+    )
     # a point rigidly bound to joint 1, halfway along bone 1->2, ends halfway up the rotated bone
     point = linear_blend_skinning(np.array([[1.5, 0, 0]]), np.array([[0.0, 1, 0]]), transforms)
     np.testing.assert_allclose(point, [[1, 0.5, 0]], atol=1e-12)

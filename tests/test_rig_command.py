@@ -1,4 +1,5 @@
 """`rig-lightning rig`: what the written files hold, the steps on their own, and bad inputs."""
+
 from __future__ import annotations
 
 import json
@@ -10,18 +11,23 @@ import trimesh
 
 from rig_lightning.__main__ import main
 from rig_lightning.data import sample_surface
-from rig_lightning.model_files import load_model
+from rig_lightning.inference import (
+    SKIN_CHUNK,
+    RigOptions,
+    blend_nearest,
+    generate_skeleton,
+    skin_mesh,
+    skin_vertices,
+    vertex_normals,
+)
 from rig_lightning.io.gltf import read_gltf
 from rig_lightning.io.gltf_writer import write_gltf
 from rig_lightning.io.mesh import load_mesh
 from rig_lightning.io.rignet import read_rignet
 from rig_lightning.model import Skeleton
+from rig_lightning.model_files import load_model
 from rig_lightning.rig import Frame, Rig
 from rig_lightning.rig_command import find_inputs, output_names
-from rig_lightning.inference import (
-    SKIN_CHUNK, RigOptions, blend_nearest, generate_skeleton, skin_mesh, skin_vertices, vertex_normals,
-)
-
 
 pytestmark = pytest.mark.usefixtures("single_thread")
 
@@ -36,8 +42,22 @@ def capsule(path, scale=30.0, offset=(5.0, 100.0, -3.0)):
 
 
 def rig_args(tiny_model_dir, out, *inputs, joints=4):
-    return ["rig", *map(str, inputs), "--out", str(out), "--model", str(tiny_model_dir),
-            "--max_joints", str(joints), "--min_joints", str(joints), "--samples", "2", "--seed", "7"]
+    return [
+        "rig",
+        *map(str, inputs),
+        "--out",
+        str(out),
+        "--model",
+        str(tiny_model_dir),
+        "--max_joints",
+        str(joints),
+        "--min_joints",
+        str(joints),
+        "--samples",
+        "2",
+        "--seed",
+        "7",
+    ]
 
 
 def test_the_glb_holds_the_predicted_rig_and_the_input_mesh(tiny_model_dir, tmp_path):
@@ -50,10 +70,16 @@ def test_the_glb_holds_the_predicted_rig_and_the_input_mesh(tiny_model_dir, tmp_
     frame = Frame.of(vertices)
     unit = frame.to_unit(vertices)
     with torch.inference_mode():
-        skeleton, points, normals = generate_skeleton(model, unit, faces, RigOptions(samples=2, seed=7, max_joints=4, min_joints=4))
-        (dense,) = model.skin_weights(torch.from_numpy(points)[None], torch.from_numpy(normals)[None], [skeleton],
-                                  query=[torch.from_numpy(unit)],
-                                  query_normals=[torch.from_numpy(vertex_normals(unit, faces))])
+        skeleton, points, normals = generate_skeleton(
+            model, unit, faces, RigOptions(samples=2, seed=7, max_joints=4, min_joints=4)
+        )
+        (dense,) = model.skin_weights(
+            torch.from_numpy(points)[None],
+            torch.from_numpy(normals)[None],
+            [skeleton],
+            query=[torch.from_numpy(unit)],
+            query_normals=[torch.from_numpy(vertex_normals(unit, faces))],
+        )
     joints = frame.from_unit(skeleton.joints.numpy())
 
     written = read_gltf(tmp_path / "out" / "capsule.glb")
@@ -82,7 +108,9 @@ def test_a_rigged_glb_is_rigged_afresh_in_its_own_placement(tiny_model_dir, tmp_
     path = capsule(tmp_path / "capsule.obj", scale=0.02, offset=(0.0, 0.5, 0.0))
     vertices, faces = load_mesh(path)
     weights = np.full((len(vertices), 2), 0.5, np.float32)
-    write_gltf(tmp_path / "rigged.glb", vertices, faces, Rig([[0, 0.5, 0], [0, 0.51, 0]], [-1, 0], weights=weights))
+    write_gltf(
+        tmp_path / "rigged.glb", vertices, faces, Rig([[0, 0.5, 0], [0, 0.51, 0]], [-1, 0], weights=weights)
+    )
     assert main(rig_args(tiny_model_dir, tmp_path / "out", tmp_path / "rigged.glb", joints=3)) == 0
     written = read_gltf(tmp_path / "out" / "rigged.glb")
     np.testing.assert_array_equal(written.vertices, vertices)
@@ -98,10 +126,13 @@ def test_skin_vertices_keeps_the_four_largest_weights_in_chunks(tiny_model_dir):
     vertex_normal = torch.nn.functional.normalize(torch.randn(50, 3, generator=g), dim=-1)
     skeleton = Skeleton(torch.rand(7, 3, generator=g) - 0.5, torch.tensor([-1, 0, 0, 1, 1, 2, 5]))
     with torch.inference_mode():
-        (dense,) = model.skin_weights(points[None], normals[None], [skeleton], query=[vertices],
-                                  query_normals=[vertex_normal])
+        (dense,) = model.skin_weights(
+            points[None], normals[None], [skeleton], query=[vertices], query_normals=[vertex_normal]
+        )
         kept = skin_vertices(model, points, normals, skeleton, vertices, vertex_normal, chunk=7)
-        full = skin_vertices(model, points, normals, skeleton, vertices, vertex_normal, influences=None, chunk=16)
+        full = skin_vertices(
+            model, points, normals, skeleton, vertices, vertex_normal, influences=None, chunk=16
+        )
     np.testing.assert_allclose(full, dense.numpy(), rtol=1e-5, atol=1e-6)  # chunks change nothing
     top = np.argsort(-dense.numpy(), axis=1)[:, :4]
     expected = np.zeros_like(full)
@@ -126,12 +157,16 @@ def test_skin_points_bounds_the_queries_of_a_large_mesh(tiny_model_dir):
     model = load_model(tiny_model_dir)
     mesh = trimesh.creation.icosphere(subdivisions=3)  # 642 vertices
     vertices, faces = np.asarray(mesh.vertices, np.float32) * 0.5, mesh.faces
-    skeleton = Skeleton(torch.tensor([[0, 0, 0], [0, 0.3, 0], [0.2, 0, 0], [0, -0.3, 0], [0, 0, 0.3]]),
-                        torch.tensor([-1, 0, 0, 0, 0]))
+    skeleton = Skeleton(
+        torch.tensor([[0, 0, 0], [0, 0.3, 0], [0.2, 0, 0], [0, -0.3, 0], [0, 0, 0.3]]),
+        torch.tensor([-1, 0, 0, 0, 0]),
+    )
     points, normals, _ = sample_surface(vertices, faces, None, 64, np.random.default_rng(0))
     queries = []
     original = model.skin_weights
-    model.skin_weights = lambda *a, query, **k: queries.append(len(query[0])) or original(*a, query=query, **k)
+    model.skin_weights = lambda *a, query, **k: (
+        queries.append(len(query[0])) or original(*a, query=query, **k)
+    )
     with torch.inference_mode():
         exact, _ = skin_mesh(model, points, normals, skeleton, vertices, faces, RigOptions(skin_points=1000))
         assert queries == [642]  # no more vertices than skin_points: every vertex is a query
@@ -145,8 +180,9 @@ def test_skin_points_bounds_the_queries_of_a_large_mesh(tiny_model_dir):
 
 def test_vertex_normals_are_area_weighted_face_normals():
     # a unit square in z = 0 (two triangles facing +z) and a small triangle facing +x at vertex 0
-    vertices = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [0, 0, 0.1], [0, 0.1, 0], [5, 5, 5]],
-                        np.float32)
+    vertices = np.array(
+        [[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [0, 0, 0.1], [0, 0.1, 0], [5, 5, 5]], np.float32
+    )
     faces = np.array([[0, 1, 2], [0, 2, 3], [0, 5, 4]])
     normals = vertex_normals(vertices, faces)
     np.testing.assert_allclose(normals[[1, 2, 3]], [[0, 0, 1]] * 3, atol=1e-6)
@@ -213,7 +249,12 @@ def test_a_mesh_of_many_vertices_is_skinned_in_chunks(tiny_model_dir, tmp_path):
     x, y = np.meshgrid(np.linspace(0, 2, n), np.linspace(0, 1, n))
     vertices = np.stack([x, y, 0.1 * np.sin(5 * x)], -1).reshape(-1, 3)
     index = np.arange(n * n).reshape(n, n)
-    a, b, c, d = (index[:-1, :-1].ravel(), index[:-1, 1:].ravel(), index[1:, :-1].ravel(), index[1:, 1:].ravel())
+    a, b, c, d = (
+        index[:-1, :-1].ravel(),
+        index[:-1, 1:].ravel(),
+        index[1:, :-1].ravel(),
+        index[1:, 1:].ravel(),
+    )
     faces = np.concatenate([np.stack([a, b, d], 1), np.stack([a, d, c], 1)])
     trimesh.Trimesh(vertices, faces, process=False).export(tmp_path / "sheet.ply")
     assert main(rig_args(tiny_model_dir, tmp_path / "out", tmp_path / "sheet.ply", joints=6)) == 0
@@ -310,6 +351,6 @@ def test_format_fbx_without_blender_is_one_line(tiny_model_dir, tmp_path, monkey
     path = capsule(tmp_path / "capsule.obj")
     assert main(rig_args(tiny_model_dir, tmp_path / "out", path) + ["--format", "fbx"]) == 2
     assert capsys.readouterr().err.strip().splitlines() == [
-        'rig-lightning rig: --format fbx writes FBX through Blender, which needs bpy: '
+        "rig-lightning rig: --format fbx writes FBX through Blender, which needs bpy: "
         'pip install "rig-lightning[blender]" (bpy, Blender 4.5 as a Python module)'
     ]

@@ -1,4 +1,5 @@
 """The model shipped in the package: `rig` uses it by default and rigs a creature it never saw."""
+
 from __future__ import annotations
 
 import json
@@ -10,10 +11,10 @@ import trimesh
 
 from data_tools.synth.generate import generate_asset
 from rig_lightning.__main__ import main
-from rig_lightning.model_files import load_model, shipped_model_dir
 from rig_lightning.io.gltf import read_gltf
 from rig_lightning.io.rignet import read_rignet
 from rig_lightning.model import PRESETS
+from rig_lightning.model_files import load_model, shipped_model_dir
 from rig_lightning.rig import check_tree
 
 SHIPPED_LIMIT_BYTES = 25 * 2**20  # at most 25 MB in the package, so that the wheel stays quick to install
@@ -28,9 +29,16 @@ def test_the_shipped_model_is_the_small_preset_within_the_size_limit():
     model = load_model(folder)
     # trained before the joint pointer (and its joint scale), the narrower network of 128 points
     # and the noisy prefix became part of the preset (docs/learning_speed.md)
-    assert model.config == replace(PRESETS["small"], num_points=256, width=256, mlp_hidden=1024,
-                                   fuse_hidden=512, joint_pointer=False, joint_scale=4.0,
-                                   prefix_noise=0.0)
+    assert model.config == replace(
+        PRESETS["small"],
+        num_points=256,
+        width=256,
+        mlp_hidden=1024,
+        fuse_hidden=512,
+        joint_pointer=False,
+        joint_scale=4.0,
+        prefix_noise=0.0,
+    )
     assert "## Validation metrics" in (folder / "README.md").read_text()  # the model card came with it
 
 

@@ -1,13 +1,14 @@
 """RigLightningModule in real (tiny, seconds-long) fits: schedule, weight decay, validation
 outputs, exact resumption, bf16 autocast."""
+
 from __future__ import annotations
 
 import csv
 from dataclasses import replace
 
 import lightning as L
-import pytest
 import numpy as np
+import pytest
 import torch
 
 from rig_lightning.cli import cli_main
@@ -55,9 +56,15 @@ def test_fused_adamw_takes_the_steps_of_the_per_parameter_loop():
     loop_net.load_state_dict(fused_net.state_dict())
     fused = adamw(fused_net, 1e-2, 0.05, (0.9, 0.95))
     assert fused.defaults["fused"]
-    loop = torch.optim.AdamW([{"params": [p for p in loop_net.parameters() if p.ndim >= 2], "weight_decay": 0.05},
-                              {"params": [p for p in loop_net.parameters() if p.ndim < 2], "weight_decay": 0.0}],
-                             lr=1e-2, betas=(0.9, 0.95), foreach=False)
+    loop = torch.optim.AdamW(
+        [
+            {"params": [p for p in loop_net.parameters() if p.ndim >= 2], "weight_decay": 0.05},
+            {"params": [p for p in loop_net.parameters() if p.ndim < 2], "weight_decay": 0.0},
+        ],
+        lr=1e-2,
+        betas=(0.9, 0.95),
+        foreach=False,
+    )
     initial = [p.detach().clone() for p in fused_net.parameters()]
     for _ in range(3):
         for a, b in zip(fused_net.parameters(), loop_net.parameters()):
@@ -91,10 +98,21 @@ def test_validation_logs_losses_metrics_and_a_picture_per_epoch(fitted):
     rows = list(csv.DictReader((log_dir / "metrics.csv").open()))
     validated = [row for row in rows if row.get("val/cd_j2j")]
     assert [int(row["step"]) for row in validated] == [1, 3]  # Lightning logs epoch ends at step - 1
-    for key in ("val/loss", "val/joint", "val/connect", "val/skinning", "val/iou", "val/cd_b2b",
-                "val/connectivity_accuracy", "val/skin_points_precision", "val/skin_points_recall",
-                "val/skin_points_avg_l1", "val/skin_points_max_l1", "val/random_cd_j2j",
-                "val/joint_count_error"):
+    for key in (
+        "val/loss",
+        "val/joint",
+        "val/connect",
+        "val/skinning",
+        "val/iou",
+        "val/cd_b2b",
+        "val/connectivity_accuracy",
+        "val/skin_points_precision",
+        "val/skin_points_recall",
+        "val/skin_points_avg_l1",
+        "val/skin_points_max_l1",
+        "val/random_cd_j2j",
+        "val/joint_count_error",
+    ):
         assert all(row[key] != "" for row in validated), key
     # skinning on the sampled points is named apart from evaluate's mesh-vertex skin_* scores
     assert not [key for key in rows[0] if key.startswith("val/skin_") and "points" not in key]
@@ -171,8 +189,15 @@ def test_predict_rigs_every_test_sample_once(fitted, tiny_fit_args, synthetic_sh
     import json
 
     _, run = fitted
-    cli = cli_main(["predict", *tiny_fit_args(tmp_path, 1), "--ckpt_path", str(run / "checkpoints" / "last.ckpt"),
-                    "--return_predictions=true"])
+    cli = cli_main(
+        [
+            "predict",
+            *tiny_fit_args(tmp_path, 1),
+            "--ckpt_path",
+            str(run / "checkpoints" / "last.ckpt"),
+            "--return_predictions=true",
+        ]
+    )
     predictions = [item for batch in cli.trainer.predict_loop.predictions for item in batch]
     index = json.loads((synthetic_shards / "index.json").read_text())
     assert len(predictions) == index["splits"]["test"]["num_samples"]
@@ -213,9 +238,14 @@ def test_predict_samples_with_the_module_temperatures():
 
     def generated(pointer_temperature):
         generator = torch.Generator().manual_seed(batch_seed(batch["__key__"]))  # as predict seeds it
-        skeletons = module.network.generate(batch["points"], batch["normals"], max_joints=network.max_joints,
-                                            temperature=1.0, pointer_temperature=pointer_temperature,
-                                            generator=generator)
+        skeletons = module.network.generate(
+            batch["points"],
+            batch["normals"],
+            max_joints=network.max_joints,
+            temperature=1.0,
+            pointer_temperature=pointer_temperature,
+            generator=generator,
+        )
         return [s.joints for s in skeletons]
 
     with torch.no_grad():

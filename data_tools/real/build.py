@@ -78,8 +78,13 @@ def run_packages(
     summaries, entries = [], []
     with DatasetWriter(out, shard_size=shard_size) as writer:
         for package in packages:
-            summary = {"package": package.name, "registry": package.registry, "split": package.split,
-                       "licence": package.licence, "licence_file": package.licence_file}
+            summary = {
+                "package": package.name,
+                "registry": package.registry,
+                "split": package.split,
+                "licence": package.licence,
+                "licence_file": package.licence_file,
+            }
             try:
                 staged = stage(package, cache)
             except PackageError as error:
@@ -92,14 +97,23 @@ def run_packages(
             for problem in staged.problems:
                 print(problem, file=sys.stderr)
             kept = [entry for entry in found if entry["status"] == "kept"]
-            summaries.append({
-                **summary, "status": "staged", "version": staged.version, "origin": staged.origin,
-                "licence_file_found": any((base / package.licence_file).is_file() for base in staged.bases()),
-                "found": len(found), "kept": len(kept), "dropped": len(found) - len(kept),
-                "categories": dict(Counter(entry["category"] for entry in kept)),
-                "drop_reasons": dict(Counter(_reason_kind(e["reason"]) for e in found if "reason" in e)),
-                "problems": staged.problems,
-            })
+            summaries.append(
+                {
+                    **summary,
+                    "status": "staged",
+                    "version": staged.version,
+                    "origin": staged.origin,
+                    "licence_file_found": any(
+                        (base / package.licence_file).is_file() for base in staged.bases()
+                    ),
+                    "found": len(found),
+                    "kept": len(kept),
+                    "dropped": len(found) - len(kept),
+                    "categories": dict(Counter(entry["category"] for entry in kept)),
+                    "drop_reasons": dict(Counter(_reason_kind(e["reason"]) for e in found if "reason" in e)),
+                    "problems": staged.problems,
+                }
+            )
             print(f"{package.name} {staged.version}: kept {len(kept)} of {len(found)} -> {package.split}")
     manifest = {
         "packages": summaries,
@@ -115,8 +129,14 @@ def _convert(staged: Staged, path: Path, relative: str, rules, seen, taken, writ
     """The manifest entry of one file, writing its asset when kept."""
     package = staged.package
     sha256 = sha256_of(path)
-    entry = {"package": package.name, "version": staged.version, "file": relative, "sha256": sha256,
-             "licence": package.licence, "category": category_of(package, relative)}
+    entry = {
+        "package": package.name,
+        "version": staged.version,
+        "file": relative,
+        "sha256": sha256,
+        "licence": package.licence,
+        "category": category_of(package, relative),
+    }
     where = f"{package.name}/{relative}"
     if sha256 in seen:
         print(f"{where}: duplicate of {seen[sha256]}", file=sys.stderr)

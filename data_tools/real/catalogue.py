@@ -89,8 +89,10 @@ PACKAGES: tuple[Package, ...] = (
             (r"puffy|fish", "marine"),
             (r"pidgin|adiumy|bird|parrot|thunderbird", "avian"),
             (r"crab|butterfly", "insectoid"),
-            (r"flag|swatter|bomb|chest|parachute|door|rope|propeller|light|carpet|scarf|_tail|steam|bubble",
-             "articulated"),
+            (
+                r"flag|swatter|bomb|chest|parachute|door|rope|propeller|light|carpet|scarf|_tail|steam|bubble",
+                "articulated",
+            ),
             (r"sara|nolok|tux|gnu|konqi|kiki|wilber|girl|guy|women|monkey|ghost", "humanoid"),
         ),
     ),
@@ -133,9 +135,17 @@ PACKAGES: tuple[Package, ...] = (
         files=tuple(
             f"usr/share/assimp/models/{name}"
             for name in (
-                "X/BCN_Epileptic.X", "SMD/WusonSMD.smd", "IQM/mrfixit.iqm", "Ogre/TheThing/Mesh.mesh.xml",
-                "FBX/spider.fbx", "FBX/huesitos.fbx", "FBX/animation_with_skeleton.fbx", "B3D/WusonBlitz.b3d",
-                "MD5/SimpleCube.md5mesh", "MS3D/Wuson.ms3d", "glTF2/simple_skin/simple_skin.gltf",
+                "X/BCN_Epileptic.X",
+                "SMD/WusonSMD.smd",
+                "IQM/mrfixit.iqm",
+                "Ogre/TheThing/Mesh.mesh.xml",
+                "FBX/spider.fbx",
+                "FBX/huesitos.fbx",
+                "FBX/animation_with_skeleton.fbx",
+                "B3D/WusonBlitz.b3d",
+                "MD5/SimpleCube.md5mesh",
+                "MS3D/Wuson.ms3d",
+                "glTF2/simple_skin/simple_skin.gltf",
             )
         ),
         default_category="humanoid",

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from data_tools.convert import Candidate
-from rig_lightning.io.mesh import RiggedMesh, RigFileError
+from rig_lightning.io.mesh import RigFileError, RiggedMesh
 from rig_lightning.io.mpfb import read_mpfb
 from rig_lightning.io.rignet import write_rig_info
 

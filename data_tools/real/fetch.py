@@ -91,7 +91,9 @@ def _run(command: list[str], what: str, **kwargs) -> str:
 def _stage_apt(package: Package, cache: Path) -> Staged:
     status = subprocess.run(
         ["dpkg-query", "-W", "-f=${db:Status-Status} ${Version}", package.name],
-        capture_output=True, text=True, check=False,
+        capture_output=True,
+        text=True,
+        check=False,
     )
     state, _, version = status.stdout.partition(" ")
     if status.returncode == 0 and state == "installed":
@@ -131,8 +133,18 @@ def _stage_pypi(package: Package, cache: Path) -> Staged:
         wheel_name = f"{package.name.replace('-', '_')}-{package.version}-*.whl"
         if not list(wheels.glob(wheel_name)):
             wheels.mkdir(parents=True, exist_ok=True)
-            _run(["pip", "download", "--no-deps", "--only-binary=:all:", "-d", str(wheels),
-                  f"{package.name}=={package.version}"], package.name)
+            _run(
+                [
+                    "pip",
+                    "download",
+                    "--no-deps",
+                    "--only-binary=:all:",
+                    "-d",
+                    str(wheels),
+                    f"{package.name}=={package.version}",
+                ],
+                package.name,
+            )
         wheel = sorted(wheels.glob(wheel_name))
         if not wheel:
             raise PackageError(f"{package.name}: pip left no wheel matching {wheel_name} in {wheels}")

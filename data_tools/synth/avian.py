@@ -5,11 +5,27 @@ wings from folded to spread with feathered surfaces, legs with 2 to 4 toes, a fa
 Bats: an upright body, big ears, membrane wings on 3 or 4 long thin fingers, short legs and
 sometimes a tail with a membrane to the ankles. The pose names how far the wings are spread.
 """
+
 from __future__ import annotations
 
 import numpy as np
 
-from .bodies import X, Y, Z, Body, bent_points, chain_names, curve_points, mirror, plate, rotate, segment_ellipsoid, side_name, tapered, unit
+from .bodies import (
+    Body,
+    X,
+    Y,
+    Z,
+    bent_points,
+    chain_names,
+    curve_points,
+    mirror,
+    plate,
+    rotate,
+    segment_ellipsoid,
+    side_name,
+    tapered,
+    unit,
+)
 from .features import THIN, eyeballs, membrane_wing
 from .sdf import Slab
 
@@ -35,17 +51,41 @@ def bird(rng: np.random.Generator) -> Body:
     axis = rotate(Z, X, -rng.uniform(0, 45))  # the body tilts nose up
     pelvis = body.joint("pelvis", [0, leg, 0])
     points = body.positions[pelvis] + np.outer([0, 0.5, 0.9], axis) * length
-    body.part(segment_ellipsoid(body.positions[pelvis] - axis * length * 0.3, body.positions[pelvis], width * 0.8, width * 0.85), pelvis)
-    _, chest = body.trunk(pelvis, points, ["spine_1", "spine_2"], width * np.array([0.9, 1, 0.8]), width * np.array([0.95, 1.05, 0.85]))
+    body.part(
+        segment_ellipsoid(
+            body.positions[pelvis] - axis * length * 0.3, body.positions[pelvis], width * 0.8, width * 0.85
+        ),
+        pelvis,
+    )
+    _, chest = body.trunk(
+        pelvis,
+        points,
+        ["spine_1", "spine_2"],
+        width * np.array([0.9, 1, 0.8]),
+        width * np.array([0.95, 1.05, 0.85]),
+    )
     segments = int(rng.integers(2, 6))
-    neck = curve_points(rng, body.positions[chest] + axis * width * 0.5, rotate(Z, X, -rng.uniform(30, 85)), rng.uniform(0.08, 0.45), segments, rng.uniform(-70, 70), 5)
+    neck = curve_points(
+        rng,
+        body.positions[chest] + axis * width * 0.5,
+        rotate(Z, X, -rng.uniform(30, 85)),
+        rng.uniform(0.08, 0.45),
+        segments,
+        rng.uniform(-70, 70),
+        5,
+    )
     neck_r = width * rng.uniform(0.25, 0.4)
     names = [f"neck_{i}" for i in range(1, segments + 1)] + ["head"]
     head = body.chain(chest, neck, tapered(neck_r, neck_r * 0.8, segments + 1), names)[-1]
     head_r = neck_r * rng.uniform(1.2, 1.7)
     beak = rotate(Z, X, rng.uniform(-20, 40))
     center = body.positions[head] + beak * head_r * 0.3
-    body.part(segment_ellipsoid(center - beak * head_r * 0.5, center + beak * head_r * 0.5, head_r * 0.8, head_r * 0.9), head)
+    body.part(
+        segment_ellipsoid(
+            center - beak * head_r * 0.5, center + beak * head_r * 0.5, head_r * 0.8, head_r * 0.9
+        ),
+        head,
+    )
     tip = body.joint("head_end", center + beak * head_r * rng.uniform(1.6, 3.5), head)
     body.bone(head, tip, head_r * 0.45, head_r * 0.1)
     if rng.random() < CREST:
@@ -72,7 +112,9 @@ def _wing(body: Body, rng, chest: int, side: int, width: float, length: float, s
     direction = unit((1 - spread) * np.array([0.35, 0.1, -1]) + spread * out)
     fold = (1 - spread) * rng.uniform(120, 160)
     bends = [0, -fold, fold * rng.uniform(0.8, 1.0)]  # folded: forearm forward, hand back
-    points = bent_points([width * 0.8, width * 0.4, 0], direction, span * np.array([0.3, 0.35, 0.35]), Y, bends)
+    points = bent_points(
+        [width * 0.8, width * 0.4, 0], direction, span * np.array([0.3, 0.35, 0.35]), Y, bends
+    )
     points = body.positions[chest] + points * [side, 1, 1]
     names = [side_name(side, n) for n in ("shoulder", "elbow", "wrist", "wing_end")]
     joints = body.chain(chest, points, width * np.array([0.3, 0.22, 0.16, 0.1]), names)
@@ -86,7 +128,9 @@ def _wing(body: Body, rng, chest: int, side: int, width: float, length: float, s
         body.part(plate(a + shift, b + shift, chord * 0.55, np.cross(bone, back)), joint)
 
 
-def _bird_leg(body: Body, rng, pelvis: int, side: int, width: float, length: float, toes: int, joints_per_toe: int) -> None:
+def _bird_leg(
+    body: Body, rng, pelvis: int, side: int, width: float, length: float, toes: int, joints_per_toe: int
+) -> None:
     """Hip, knee (inside the body), ankle, foot and `toes` toes of `joints_per_toe` joints each:
     two or three forward, the fourth back."""
     bends = [-rng.uniform(20, 50), rng.uniform(50, 90), -rng.uniform(30, 60)]
@@ -98,8 +142,19 @@ def _bird_leg(body: Body, rng, pelvis: int, side: int, width: float, length: flo
     for k in range(toes):
         yaw = (k - 1) * rng.uniform(25, 40) if k < 3 else 180 + rng.uniform(-20, 20)
         heading = unit(rotate(Z, Y, yaw * side) - Y * rng.uniform(0, 0.5))
-        points = bent_points(body.positions[foot], heading, np.full(joints_per_toe + 1, length * 0.12 / (joints_per_toe + 1)), X, np.zeros(joints_per_toe + 1))
-        body.chain(foot, points[1:], np.full(joints_per_toe + 1, radius * 0.55), chain_names(side_name(side, f"toe_{k + 1}"), joints_per_toe + 1))
+        points = bent_points(
+            body.positions[foot],
+            heading,
+            np.full(joints_per_toe + 1, length * 0.12 / (joints_per_toe + 1)),
+            X,
+            np.zeros(joints_per_toe + 1),
+        )
+        body.chain(
+            foot,
+            points[1:],
+            np.full(joints_per_toe + 1, radius * 0.55),
+            chain_names(side_name(side, f"toe_{k + 1}"), joints_per_toe + 1),
+        )
 
 
 def _bird_tail(body: Body, rng, pelvis: int, axis, width: float, length: float) -> None:
@@ -107,8 +162,12 @@ def _bird_tail(body: Body, rng, pelvis: int, axis, width: float, length: float) 
     segments = int(rng.integers(2, 4))
     heading = rotate(-axis, X, rng.uniform(-30, 20))
     start = body.positions[pelvis] - axis * length * 0.25
-    points = curve_points(rng, start, heading, length * rng.uniform(0.3, 0.8), segments, rng.uniform(-30, 30), 3)
-    joints = body.chain(pelvis, points, tapered(width * 0.3, width * 0.15, segments + 1), chain_names("tail", segments + 1))
+    points = curve_points(
+        rng, start, heading, length * rng.uniform(0.3, 0.8), segments, rng.uniform(-30, 30), 3
+    )
+    joints = body.chain(
+        pelvis, points, tapered(width * 0.3, width * 0.15, segments + 1), chain_names("tail", segments + 1)
+    )
     a, b = body.positions[joints[-2]], body.positions[joints[-1]]
     fan = width * rng.uniform(0.5, 1.2)
     body.part(plate(a, b, fan, np.cross(b - a, X)), joints[-2])
@@ -137,14 +196,27 @@ def bat(rng: np.random.Generator) -> Body:
     with body.feature("ears"):
         for side in (1, -1):
             base = centre + mirror([0.45, 0.6, 0.0], side) * head_r
-            ear = base + mirror(unit([rng.uniform(0.2, 0.8), 1, rng.uniform(-0.4, 0.2)]), side) * head_r * rng.uniform(1, 2.2)
+            ear = base + mirror(
+                unit([rng.uniform(0.2, 0.8), 1, rng.uniform(-0.4, 0.2)]), side
+            ) * head_r * rng.uniform(1, 2.2)
             names = [side_name(side, "ear"), side_name(side, "ear_end")]
             body.chain(head, np.array([base, ear]), [head_r * 0.3, head_r * 0.1], names, connect=False)
     fingers = int(rng.integers(3, 5))
     span = length * rng.uniform(1.5, 3)
     for side in (1, -1):
-        membrane_wing(body, rng, chest, body.positions[chest], [width * 0.5, 0.0, 0.0], side, span, width * 0.12,
-                      [width * 0.5, -length * 0.9, 0.0], fingers, np.clip(spread + rng.normal(0, 0.08), 0, 1))
+        membrane_wing(
+            body,
+            rng,
+            chest,
+            body.positions[chest],
+            [width * 0.5, 0.0, 0.0],
+            side,
+            span,
+            width * 0.12,
+            [width * 0.5, -length * 0.9, 0.0],
+            fingers,
+            np.clip(spread + rng.normal(0, 0.08), 0, 1),
+        )
     ankles = []
     for side in (1, -1):
         bends = [rng.uniform(-20, 20), rng.uniform(20, 60), -rng.uniform(40, 80)]
@@ -156,8 +228,15 @@ def bat(rng: np.random.Generator) -> Body:
         ankles.append(body.positions[joints[2]])
     if rng.random() < BAT_TAIL:
         segments = int(rng.integers(2, 5))
-        points = curve_points(rng, body.positions[pelvis] - axis * width * 0.5, rotate(-axis, X, rng.uniform(-30, 10)),
-                              length * rng.uniform(0.5, 1.0), segments, rng.uniform(-40, 40), 4)
+        points = curve_points(
+            rng,
+            body.positions[pelvis] - axis * width * 0.5,
+            rotate(-axis, X, rng.uniform(-30, 10)),
+            length * rng.uniform(0.5, 1.0),
+            segments,
+            rng.uniform(-40, 40),
+            4,
+        )
         radii = tapered(width * 0.15, width * 0.06, segments + 1)
         joints = body.chain(pelvis, points, radii, chain_names("tail", segments + 1))
         if rng.random() < 0.5:

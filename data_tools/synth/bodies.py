@@ -5,6 +5,7 @@ Conventions for all builders: y is up, z is forward, x points to the creature's 
 `side` of +1 is the left ("l_") and -1 the right ("r_"), mirrored across x = 0. Joints are added
 parents first, so every parent index is smaller than its children's.
 """
+
 from __future__ import annotations
 
 from contextlib import contextmanager
@@ -41,7 +42,9 @@ def mirror(point: np.ndarray, side: int) -> np.ndarray:
     return np.asarray(point, float) * np.array([side, 1.0, 1.0])
 
 
-def bent_points(start: np.ndarray, direction: np.ndarray, lengths, bend_axis: np.ndarray, bends) -> np.ndarray:
+def bent_points(
+    start: np.ndarray, direction: np.ndarray, lengths, bend_axis: np.ndarray, bends
+) -> np.ndarray:
     """Points of a limb: segment i has length `lengths[i]` and turns by `bends[i]` degrees
     about `bend_axis` from the previous one (the first turns from `direction`)."""
     points = [np.asarray(start, float)]
@@ -52,8 +55,16 @@ def bent_points(start: np.ndarray, direction: np.ndarray, lengths, bend_axis: np
     return np.array(points)
 
 
-def curve_points(rng: np.random.Generator, start, direction, length: float, segments: int,
-                 curl: float, wiggle: float, axis=None) -> np.ndarray:
+def curve_points(
+    rng: np.random.Generator,
+    start,
+    direction,
+    length: float,
+    segments: int,
+    curl: float,
+    wiggle: float,
+    axis=None,
+) -> np.ndarray:
     """Points of a curling chain (tail, tentacle, antenna): equal segments whose heading turns
     by about `curl` degrees in total about `axis` (random when None), which slowly twists,
     plus `wiggle` degrees of noise per segment."""
@@ -185,7 +196,9 @@ class Body:
         self.part(segment_ellipsoid(start, self.positions[b], width, height, up), a)
         self.bone(a, b, min(width, height) * 0.6, min(width, height) * 0.4)
 
-    def chain(self, parent: int, points: np.ndarray, radii, names: list[str], connect: bool = True) -> list[int]:
+    def chain(
+        self, parent: int, points: np.ndarray, radii, names: list[str], connect: bool = True
+    ) -> list[int]:
         """Joints at `points` (one name each), each the child of the one before and the first
         a child of `parent`, with a capsule along every link. `radii` has one radius per point;
         with `connect`, a capsule also joins `parent` to the first point (with radius radii[0])."""
@@ -217,8 +230,14 @@ class Body:
             for t in (np.arange(count) + 0.5) / count:
                 centre = a + t * (b - a)
                 half = (b - a) * 0.8 / count
-                width, height = (1 - t) * widths[i] + t * widths[i + 1], (1 - t) * heights[i] + t * heights[i + 1]
-                self.part(segment_ellipsoid(centre - half, centre + half, width, height, up, overhang=0.3), indices[i])
+                width, height = (
+                    (1 - t) * widths[i] + t * widths[i + 1],
+                    (1 - t) * heights[i] + t * heights[i + 1],
+                )
+                self.part(
+                    segment_ellipsoid(centre - half, centre + half, width, height, up, overhang=0.3),
+                    indices[i],
+                )
         return indices[1:]
 
 

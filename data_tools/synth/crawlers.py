@@ -3,13 +3,29 @@ with long thin legs, and scorpions with 8), standing, crouching or raising their
 serpents (a long spine chain winding on the ground, rearing up or coiled; sometimes a hood,
 horns, a thin forked tongue or eyeballs).
 """
+
 from __future__ import annotations
 
 import numpy as np
 
 from rig_lightning.rig import MAX_JOINTS
 
-from .bodies import X, Y, Z, Body, bent_points, chain_names, curve_points, mirror, plate, rotate, segment_ellipsoid, side_name, tapered, unit
+from .bodies import (
+    Body,
+    X,
+    Y,
+    Z,
+    bent_points,
+    chain_names,
+    curve_points,
+    mirror,
+    plate,
+    rotate,
+    segment_ellipsoid,
+    side_name,
+    tapered,
+    unit,
+)
 from .features import THIN, eyeballs, horns
 
 LEG_PARTS = ("coxa", "femur", "tibia", "tarsus")
@@ -43,7 +59,20 @@ def insectoid(rng: np.random.Generator) -> Body:
         for k in range(pairs):
             for side in (1, -1):
                 raise_leg = pose == "raised_front" and k == 0
-                _leg(body, rng, thorax, side, k, pairs, per_leg, size, girth, CRAWLER_POSES[pose][1], thin, raise_leg)
+                _leg(
+                    body,
+                    rng,
+                    thorax,
+                    side,
+                    k,
+                    pairs,
+                    per_leg,
+                    size,
+                    girth,
+                    CRAWLER_POSES[pose][1],
+                    thin,
+                    raise_leg,
+                )
     if variant == "insect":
         _antennae(body, rng, head, head_r)
         if rng.random() < 0.6:
@@ -52,7 +81,13 @@ def insectoid(rng: np.random.Generator) -> Body:
             with body.feature("horns"):
                 base = body.positions[head] + Y * head_r * 0.5
                 tip = base + unit([0, 1, rng.uniform(0.3, 1.5)]) * head_r * rng.uniform(1, 2.5)
-                body.chain(head, np.array([base, tip]), [head_r * 0.3, head_r * 0.1], ["horn", "horn_end"], connect=False)
+                body.chain(
+                    head,
+                    np.array([base, tip]),
+                    [head_r * 0.3, head_r * 0.1],
+                    ["horn", "horn_end"],
+                    connect=False,
+                )
     if variant == "scorpion":
         for side in (1, -1):
             _pincer(body, rng, head, side, size, girth)
@@ -60,7 +95,12 @@ def insectoid(rng: np.random.Generator) -> Body:
         for side in (1, -1):  # mandibles or chelicerae
             base = body.positions[head] + mirror([head_r * 0.4, -head_r * 0.3, head_r * 0.9], side)
             tip = base + mirror(unit([-0.3, -0.3, 1]), side) * head_r * rng.uniform(0.6, 1.2)
-            body.chain(head, np.array([base, tip]), [head_r * 0.2, head_r * 0.1], [side_name(side, "mandible"), side_name(side, "mandible_end")])
+            body.chain(
+                head,
+                np.array([base, tip]),
+                [head_r * 0.2, head_r * 0.1],
+                [side_name(side, "mandible"), side_name(side, "mandible_end")],
+            )
     return body
 
 
@@ -72,7 +112,11 @@ def _abdomen(body: Body, rng, thorax: int, size: float, girth: float, variant: s
     start = body.positions[thorax] - Z * size * 0.45
     points = start + np.outer(np.linspace(0, 1, count + 1), rotate(-Z, X, rng.uniform(-25, 10))) * length
     bulge = girth * (rng.uniform(1.3, 2.2) if variant == "spider" else rng.uniform(0.9, 1.3))
-    names = chain_names("abdomen", count + 1) if variant != "scorpion" else [f"abdomen_{i}" for i in range(1, count + 2)]
+    names = (
+        chain_names("abdomen", count + 1)
+        if variant != "scorpion"
+        else [f"abdomen_{i}" for i in range(1, count + 2)]
+    )
     profile = np.full(count + 2, bulge * 0.6)
     profile[0] = girth * 0.5
     joints = body.trunk(thorax, np.vstack([body.positions[thorax], points]), names, profile, profile * 0.85)
@@ -81,12 +125,35 @@ def _abdomen(body: Body, rng, thorax: int, size: float, girth: float, variant: s
         return
     segments = int(rng.integers(4, 7))
     rise = rotate(-Z, X, rng.uniform(20, 50))
-    tail = curve_points(rng, body.positions[joints[-1]], rise, size * rng.uniform(1.5, 2.5), segments, rng.uniform(120, 220), 5, axis=X)
-    body.chain(joints[-1], tail[1:], tapered(girth * 0.35, girth * 0.2, segments), chain_names("tail", segments))
+    tail = curve_points(
+        rng,
+        body.positions[joints[-1]],
+        rise,
+        size * rng.uniform(1.5, 2.5),
+        segments,
+        rng.uniform(120, 220),
+        5,
+        axis=X,
+    )
+    body.chain(
+        joints[-1], tail[1:], tapered(girth * 0.35, girth * 0.2, segments), chain_names("tail", segments)
+    )
 
 
-def _leg(body: Body, rng, thorax: int, side: int, pair: int, pairs: int, per_leg: int, size: float, girth: float,
-         bend: float, thin: bool, raised: bool) -> None:
+def _leg(
+    body: Body,
+    rng,
+    thorax: int,
+    side: int,
+    pair: int,
+    pairs: int,
+    per_leg: int,
+    size: float,
+    girth: float,
+    bend: float,
+    thin: bool,
+    raised: bool,
+) -> None:
     """One jointed leg: coxa (optional), femur rising out, tibia and tarsus down to the ground;
     front legs reach forward, hind legs back. `bend` scales the knee, `thin` makes it long and
     thin, `raised` lifts it off the ground, reaching forward."""
@@ -102,7 +169,9 @@ def _leg(body: Body, rng, thorax: int, side: int, pair: int, pairs: int, per_leg
     axis = np.cross(Y, out)  # turning about it lowers the leg (positive) or lifts it
     points = bent_points([girth * 0.7, -girth * 0.2, along], out, lengths, axis, bends)
     points = body.positions[thorax] + points * [side, 1, 1]
-    names = [side_name(side, f"leg_{pair + 1}_{n}") for n in LEG_PARTS[-segments:]] + [side_name(side, f"leg_{pair + 1}_end")]
+    names = [side_name(side, f"leg_{pair + 1}_{n}") for n in LEG_PARTS[-segments:]] + [
+        side_name(side, f"leg_{pair + 1}_end")
+    ]
     radius = girth * (rng.uniform(0.05, 0.09) if thin else rng.uniform(0.12, 0.2))
     body.chain(thorax, points, tapered(radius, radius * 0.5, per_leg), names)
 
@@ -115,7 +184,12 @@ def _antennae(body: Body, rng, head: int, head_r: float) -> None:
         heading = mirror(unit([rng.uniform(0.2, 1), rng.uniform(0.3, 1), 1]), side)
         points = curve_points(rng, base, heading, length, count, rng.uniform(-60, 60), 10)
         with body.feature("antennae"):
-            body.chain(head, points, tapered(head_r * 0.12, head_r * 0.08, count + 1), chain_names(side_name(side, "antenna"), count + 1))
+            body.chain(
+                head,
+                points,
+                tapered(head_r * 0.12, head_r * 0.08, count + 1),
+                chain_names(side_name(side, "antenna"), count + 1),
+            )
 
 
 def _wings(body: Body, rng, thorax: int, size: float, girth: float) -> None:
@@ -129,8 +203,18 @@ def _wings(body: Body, rng, thorax: int, size: float, girth: float) -> None:
             heading = mirror(unit(rotate(-Z, Y, -spread) + Y * rng.uniform(0, 0.4)), side)
             tip = base + heading * length
             names = [side_name(side, f"wing_{k + 1}"), side_name(side, f"wing_{k + 1}_end")]
-            wing, _ = body.chain(thorax, np.array([base, base + heading * length * 0.8]), [girth * 0.1, girth * 0.08], names)
-            body.part(plate(base + heading * length * 0.1, tip, length * rng.uniform(0.15, 0.3), Y - (Y @ heading) * heading), wing)
+            wing, _ = body.chain(
+                thorax, np.array([base, base + heading * length * 0.8]), [girth * 0.1, girth * 0.08], names
+            )
+            body.part(
+                plate(
+                    base + heading * length * 0.1,
+                    tip,
+                    length * rng.uniform(0.15, 0.3),
+                    Y - (Y @ heading) * heading,
+                ),
+                wing,
+            )
 
 
 def _pincer(body: Body, rng, head: int, side: int, size: float, girth: float) -> None:
@@ -144,7 +228,12 @@ def _pincer(body: Body, rng, head: int, side: int, size: float, girth: float) ->
     tip = unit(points[-1] - points[-2])
     for finger in ("upper", "lower"):
         gape = rotate(tip, np.cross(tip, Y), rng.uniform(5, 25) * (1 if finger == "upper" else -1))
-        body.chain(claw, np.array([points[-1] + gape * size * 0.35]), [girth * 0.15], [side_name(side, f"claw_{finger}_end")])
+        body.chain(
+            claw,
+            np.array([points[-1] + gape * size * 0.35]),
+            [girth * 0.15],
+            [side_name(side, f"claw_{finger}_end")],
+        )
 
 
 def serpent(rng: np.random.Generator) -> Body:
@@ -152,8 +241,12 @@ def serpent(rng: np.random.Generator) -> Body:
     names = list(SERPENT_POSES)
     pose = names[int(rng.choice(len(names), p=list(SERPENT_POSES.values())))]
     body = Body("snake", blend=rng.uniform(0.005, 0.02), pose=pose)
-    hood, snake_horns, tongue = (rng.random() < p for p in (HOOD if pose != "slither" else 0.0, SNAKE_HORNS, TONGUE))
-    extras = 5 + 8 * snake_horns + 4 * tongue  # root, head, its end, jaw and its end; the most horns take; tongue
+    hood, snake_horns, tongue = (
+        rng.random() < p for p in (HOOD if pose != "slither" else 0.0, SNAKE_HORNS, TONGUE)
+    )
+    extras = (
+        5 + 8 * snake_horns + 4 * tongue
+    )  # root, head, its end, jaw and its end; the most horns take; tongue
     segments = min(int(rng.integers(8, 56)), MAX_JOINTS - extras)
     radius = rng.uniform(0.02, 0.03 if pose == "coiled" else 0.045)  # coiled: thin enough to wind a full turn
     s = np.linspace(0, 1, segments + 1)
@@ -177,7 +270,12 @@ def serpent(rng: np.random.Generator) -> Body:
     forward = unit(points[0] - points[1] + Y * rear * rng.uniform(0, 3))
     head_r = radius * rng.uniform(1.0, 1.5)
     length = head_r * rng.uniform(2.5, 4)
-    head, tip = body.chain(root, points[0] + np.outer([0.25, 1], forward) * length, [radius * 0.6, radius * 0.3], ["head", "head_end"])
+    head, tip = body.chain(
+        root,
+        points[0] + np.outer([0.25, 1], forward) * length,
+        [radius * 0.6, radius * 0.3],
+        ["head", "head_end"],
+    )
     body.lump(head, tip, head_r, head_r * 0.7, start=body.positions[head] - forward * length * 0.2)
     if rng.random() < 0.5:
         jaw = body.joint("jaw", body.positions[head] - Y * head_r * 0.3, head)
@@ -192,12 +290,26 @@ def serpent(rng: np.random.Generator) -> Body:
                 reach = across * radius * rng.uniform(2, 3.5)
                 body.part(plate(at - reach, at + reach, radius * 0.8, forward), joint)
     if snake_horns:
-        horns(body, rng, head, body.positions[head], [head_r * 0.5, head_r * 0.5, 0], unit([0.4, 1, -0.5]),
-              head_r * rng.uniform(0.8, 2), head_r * 0.3)
+        horns(
+            body,
+            rng,
+            head,
+            body.positions[head],
+            [head_r * 0.5, head_r * 0.5, 0],
+            unit([0.4, 1, -0.5]),
+            head_r * rng.uniform(0.8, 2),
+            head_r * 0.3,
+        )
     if tongue:
         _tongue(body, rng, head, body.positions[tip], forward, head_r)
     if rng.random() < SNAKE_EYEBALLS:
-        eyeballs(body, head, body.positions[head] + forward * length * 0.2, [0.8, 0.5, 0.2], head_r * rng.uniform(0.2, 0.3))
+        eyeballs(
+            body,
+            head,
+            body.positions[head] + forward * length * 0.2,
+            [0.8, 0.5, 0.2],
+            head_r * rng.uniform(0.2, 0.3),
+        )
     return body
 
 

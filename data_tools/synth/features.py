@@ -5,6 +5,7 @@ what the asset's meta lists under "features".
 Whiskers, wing membranes and capes are thin: their parts are as thin as the grid resolves (the
 mesher thickens them to its thinnest radius), and the joints inside them lie on their middle.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -26,8 +27,16 @@ def horns(body: Body, rng, head: int, centre, offset, direction, length: float, 
     with body.feature("horns"):
         for side in (1, -1):
             base = np.asarray(centre, float) + mirror(offset, side)
-            points = curve_points(rng, base, mirror(direction, side), length, segments, curl * side, wiggle,
-                                  axis=mirror([0, 0, 1], side))
+            points = curve_points(
+                rng,
+                base,
+                mirror(direction, side),
+                length,
+                segments,
+                curl * side,
+                wiggle,
+                axis=mirror([0, 0, 1], side),
+            )
             names = chain_names(side_name(side, "horn"), segments + 1)
             body.chain(head, points, tapered(radius, radius * 0.25, segments + 1), names, connect=False)
 
@@ -40,12 +49,25 @@ def whiskers(body: Body, rng, owner: int, centre, offset, forward, length: float
         for side in (1, -1):
             root = np.asarray(centre, float) + mirror(offset, side)
             for k in range(count):
-                spread = unit(mirror([1.0, 0.4 - 0.8 * k / (count - 1), 0.0], side) + forward * rng.uniform(-0.3, 0.6))
+                spread = unit(
+                    mirror([1.0, 0.4 - 0.8 * k / (count - 1), 0.0], side) + forward * rng.uniform(-0.3, 0.6)
+                )
                 body.part(RoundCone(root, root + spread * length * rng.uniform(0.8, 1.2), THIN, THIN), owner)
 
 
-def membrane_wing(body: Body, rng, parent: int, centre, root, side: int, span: float, radius: float, anchor,
-                  fingers: int, spread: float) -> None:
+def membrane_wing(
+    body: Body,
+    rng,
+    parent: int,
+    centre,
+    root,
+    side: int,
+    span: float,
+    radius: float,
+    anchor,
+    fingers: int,
+    spread: float,
+) -> None:
     """A bat's or a dragon's wing on `side`: an arm of root, elbow and wrist, `fingers` long
     fingers (a joint and an end each) fanning from the wrist, and a thin membrane between the
     fingers and back to `anchor` on the body. `root` and `anchor` are offsets from `centre`
@@ -89,7 +111,9 @@ def cape(body: Body, rng, parent: int, top, down, back, width: float, length: fl
     across = unit(np.cross(heading, back))
     widths = width * np.linspace(1.0, rng.uniform(1.1, 1.6), segments + 1)
     with body.feature("cape"):
-        joints = body.chain(parent, points, np.full(segments + 1, THIN), chain_names("cape", segments + 1), connect=False)
+        joints = body.chain(
+            parent, points, np.full(segments + 1, THIN), chain_names("cape", segments + 1), connect=False
+        )
         for k in range(segments):
             a, b = points[k], points[k + 1]
             top, bottom = across * widths[k], across * widths[k + 1]

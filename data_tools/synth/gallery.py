@@ -3,6 +3,7 @@
 `python -m data_tools.synth.gallery OUT.png [--seed S] [--per-category N]` draws N assets of every
 category (the picture in docs/synthetic_data.md).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -43,7 +44,9 @@ def draw_asset(ax, asset, light=LIGHT) -> None:
     ax.set_axis_off()
     worn = [asset.extra.get("pose"), asset.extra.get("clothing"), *asset.extra.get("accessories", [])]
     worn = ", ".join(str(w) for w in worn if w not in (None, "none", "rest"))
-    ax.set_title(f"{asset.category} ({asset.extra.get('variant')}, {asset.rig.num_joints} j)\n{worn}", fontsize=6)
+    ax.set_title(
+        f"{asset.category} ({asset.extra.get('variant')}, {asset.rig.num_joints} j)\n{worn}", fontsize=6
+    )
 
 
 def render_gallery(out: Path, seed: int = 0, per_category: int = 2) -> Path:

@@ -7,6 +7,7 @@ feature size is measured. A draw whose mesh fails a check (a joint outside, a br
 too few or many vertices) is redrawn from the next attempt's random stream, so every index
 still gives one deterministic asset.
 """
+
 from __future__ import annotations
 
 from concurrent.futures import ProcessPoolExecutor

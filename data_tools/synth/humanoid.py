@@ -6,11 +6,27 @@ Proportions range from stocky to slender, short- to long-legged and realistic to
 The rest pose is one of the POSES: a T-pose, an A-pose, arms down, a relaxed stance (each side
 posed on its own), a bent spine, a crouch or sitting, with bent elbows and knees.
 """
+
 from __future__ import annotations
 
 import numpy as np
 
-from .bodies import X, Y, Z, Body, bent_points, chain_names, curve_points, mirror, plate, rotate, segment_ellipsoid, side_name, tapered, unit
+from .bodies import (
+    Body,
+    X,
+    Y,
+    Z,
+    bent_points,
+    chain_names,
+    curve_points,
+    mirror,
+    plate,
+    rotate,
+    segment_ellipsoid,
+    side_name,
+    tapered,
+    unit,
+)
 from .features import cape, eyeballs, horns, membrane_wing
 from .outfits import dress
 
@@ -50,29 +66,71 @@ def humanoid(rng: np.random.Generator) -> Body:
     spine, neck = _torso(body, rng, pelvis, torso, hip_w + thigh_r, shoulder_w, bulk, ranges[5])
     head, head_center, head_r, up = _head(body, rng, neck, arm_r)
     for side in (1, -1):
-        _leg(body, rng, pelvis, side, hip_w, thigh_r, leg, toes, ranges[3:5], spread=25 if pose == "sit" else 18)
-    wrists = [_arm(body, rng, spine[-1], neck, side, shoulder_w, arm_r, arm_length, clavicles, ranges[:3])
-              for side in (1, -1)]
+        _leg(
+            body,
+            rng,
+            pelvis,
+            side,
+            hip_w,
+            thigh_r,
+            leg,
+            toes,
+            ranges[3:5],
+            spread=25 if pose == "sit" else 18,
+        )
+    wrists = [
+        _arm(body, rng, spine[-1], neck, side, shoulder_w, arm_r, arm_length, clavicles, ranges[:3])
+        for side in (1, -1)
+    ]
     mittens = []
     if rng.random() < FOUR_ARMS and len(spine) >= 2:
         with body.feature("four_arms"):
             for side in (1, -1):
                 lower = spine[-2]
-                mittens.append(_arm(body, rng, lower, lower, side, shoulder_w * 0.9, arm_r * 0.9, arm_length * 0.9,
-                                    False, ranges[:3], "_2"))
+                mittens.append(
+                    _arm(
+                        body,
+                        rng,
+                        lower,
+                        lower,
+                        side,
+                        shoulder_w * 0.9,
+                        arm_r * 0.9,
+                        arm_length * 0.9,
+                        False,
+                        ranges[:3],
+                        "_2",
+                    )
+                )
     if rng.random() < TAIL and body.room() > 12:
         _tail(body, rng, pelvis, thigh_r)
     if rng.random() < EARS:
         _ears(body, rng, head, head_center, head_r)
     if rng.random() < HORNS and body.room() > 12:
-        horns(body, rng, head, head_center, np.array([0.45 * head_r, 0.0, 0.0]) + up * 0.7 * head_r,
-              unit(up + X * rng.uniform(0.2, 1.0) + Z * rng.uniform(-0.5, 0.3)),
-              head_r * rng.uniform(0.6, 1.6), head_r * rng.uniform(0.12, 0.25))
+        horns(
+            body,
+            rng,
+            head,
+            head_center,
+            np.array([0.45 * head_r, 0.0, 0.0]) + up * 0.7 * head_r,
+            unit(up + X * rng.uniform(0.2, 1.0) + Z * rng.uniform(-0.5, 0.3)),
+            head_r * rng.uniform(0.6, 1.6),
+            head_r * rng.uniform(0.12, 0.25),
+        )
     if rng.random() < WINGS and body.room() > 18:
         _wings(body, rng, spine[-1], neck, shoulder_w, arm_r)
     if rng.random() < CAPE and body.room() > 8:
         top = body.positions[neck] - Z * shoulder_w * 0.45 - Y * 0.02
-        cape(body, rng, spine[-1], top, -Y, -Z, shoulder_w * rng.uniform(0.7, 1.0), torso + leg * rng.uniform(0.3, 0.9))
+        cape(
+            body,
+            rng,
+            spine[-1],
+            top,
+            -Y,
+            -Z,
+            shoulder_w * rng.uniform(0.7, 1.0),
+            torso + leg * rng.uniform(0.3, 0.9),
+        )
     for wrist in mittens:
         _mitten(body, rng, wrist, arm_r * 0.9, "hand_2_end")
     _hands(body, rng, wrists, arm_r)
@@ -82,8 +140,16 @@ def humanoid(rng: np.random.Generator) -> Body:
     return body
 
 
-def _torso(body: Body, rng, pelvis: int, height: float, hip_w: float, shoulder_w: float, bulk: float,
-           lean: tuple[float, float]) -> tuple[list[int], int]:
+def _torso(
+    body: Body,
+    rng,
+    pelvis: int,
+    height: float,
+    hip_w: float,
+    shoulder_w: float,
+    bulk: float,
+    lean: tuple[float, float],
+) -> tuple[list[int], int]:
     """Spine joints from the pelvis up to the base of the neck, bent forward by the pose and
     sideways a little, with a belly on heavy bodies; returns (spine joints, neck)."""
     count = int(rng.integers(1, 5))
@@ -112,12 +178,28 @@ def _head(body: Body, rng, neck: int, neck_r: float) -> tuple[int, np.ndarray, f
     joints = body.chain(neck, np.array(points), np.full(len(points), neck_r), names)
     head = joints[-2]
     center = body.positions[head] + up * radius * 0.9
-    body.part(segment_ellipsoid(center - up * radius * 0.55, center + up * radius * 0.55, radius * 0.85, radius * 0.95, Z), head)
+    body.part(
+        segment_ellipsoid(
+            center - up * radius * 0.55, center + up * radius * 0.55, radius * 0.85, radius * 0.95, Z
+        ),
+        head,
+    )
     return head, center, radius, up
 
 
-def _arm(body: Body, rng, chest: int, top_joint: int, side: int, shoulder_w: float, radius: float, length: float,
-         clavicle: bool, ranges, suffix: str = "") -> int:
+def _arm(
+    body: Body,
+    rng,
+    chest: int,
+    top_joint: int,
+    side: int,
+    shoulder_w: float,
+    radius: float,
+    length: float,
+    clavicle: bool,
+    ranges,
+    suffix: str = "",
+) -> int:
     """A clavicle (if asked), shoulder, elbow and wrist of one side below `top_joint`; returns
     the wrist. `ranges` bound the abduction, flexion and elbow bend in degrees."""
     top = body.positions[top_joint]
@@ -133,16 +215,30 @@ def _arm(body: Body, rng, chest: int, top_joint: int, side: int, shoulder_w: flo
     return body.chain(parent, points, [radius * 1.1, radius * 0.85, radius * 0.7], names)[-1]
 
 
-def _leg(body: Body, rng, pelvis: int, side: int, hip_w: float, radius: float, length: float, toe: bool,
-         ranges, spread: float) -> None:
+def _leg(
+    body: Body,
+    rng,
+    pelvis: int,
+    side: int,
+    hip_w: float,
+    radius: float,
+    length: float,
+    toe: bool,
+    ranges,
+    spread: float,
+) -> None:
     """Hip, knee, ankle and foot (with a toe joint if asked) of one side; `ranges` bound the
     hip flexion and the knee bend in degrees, `spread` the abduction."""
     abduction, flex, knee = rng.uniform(0, spread), rng.uniform(*ranges[0]), rng.uniform(*ranges[1])
     direction = rotate(rotate(-Y, Z, abduction), X, -flex)
     thigh = length * rng.uniform(0.45, 0.55)
     points = bent_points([hip_w, -0.04, 0], direction, [thigh, length - thigh - 0.05], X, [0, knee])
-    _, _, ankle = body.chain(pelvis, body.positions[pelvis] + points * [side, 1, 1], [radius, radius * 0.8, radius * 0.55],
-                               [side_name(side, n) for n in ("hip", "knee", "ankle")])
+    _, _, ankle = body.chain(
+        pelvis,
+        body.positions[pelvis] + points * [side, 1, 1],
+        [radius, radius * 0.8, radius * 0.55],
+        [side_name(side, n) for n in ("hip", "knee", "ankle")],
+    )
     foot = rng.uniform(0.07, 0.14)
     heading = rotate(Z, X, rng.uniform(-5, 25))
     start = body.positions[ankle]
@@ -160,8 +256,14 @@ def _tail(body: Body, rng, pelvis: int, radius: float) -> None:
     count = int(rng.integers(3, 9))
     thin = rng.random() < 0.4
     start = body.positions[pelvis] + [0, -0.02, -radius]
-    points = curve_points(rng, start, rotate(-Z, X, rng.uniform(-30, 40)), rng.uniform(0.2, 0.6), count, rng.uniform(-90, 90), 6)
-    radii = tapered(radius * 0.2, radius * 0.1, count + 1) if thin else tapered(radius * 0.7, radius * 0.25, count + 1)
+    points = curve_points(
+        rng, start, rotate(-Z, X, rng.uniform(-30, 40)), rng.uniform(0.2, 0.6), count, rng.uniform(-90, 90), 6
+    )
+    radii = (
+        tapered(radius * 0.2, radius * 0.1, count + 1)
+        if thin
+        else tapered(radius * 0.7, radius * 0.25, count + 1)
+    )
     with body.feature("thin_tail" if thin else "tail"):
         body.chain(pelvis, points, radii, chain_names("tail", count + 1))
 
@@ -170,7 +272,9 @@ def _ears(body: Body, rng, head: int, center: np.ndarray, radius: float) -> None
     with body.feature("ears"):
         for side in (1, -1):
             base = center + mirror([0.7 * radius, 0.4 * radius, 0.0], side)
-            tip = base + mirror(unit([1, rng.uniform(0.5, 3), rng.uniform(-1, 0.5)]), side) * radius * rng.uniform(0.6, 1.4)
+            tip = base + mirror(
+                unit([1, rng.uniform(0.5, 3), rng.uniform(-1, 0.5)]), side
+            ) * radius * rng.uniform(0.6, 1.4)
             names = [side_name(side, "ear"), side_name(side, "ear_end")]
             body.chain(head, np.array([base, tip]), [0.25 * radius, 0.08 * radius], names, connect=False)
 
@@ -191,14 +295,21 @@ def _wings(body: Body, rng, chest: int, neck: int, shoulder_w: float, arm_r: flo
             direction = unit((1 - spread) * np.array([0.3, 0.6, -1]) + spread * np.array([1, 0.5, -0.4]))
             bends = [0, -30 * (1 - spread), 40 * (1 - spread)]
             points = bent_points(root, direction, span * np.array([0.2, 0.35, 0.45]), Y, bends)
-            joints = body.chain(chest, centre + points * [side, 1, 1], arm_r * np.array([0.6, 0.5, 0.4, 0.3]),
-                                [side_name(side, n) for n in ("wing_1", "wing_2", "wing_3", "wing_end")])
+            joints = body.chain(
+                chest,
+                centre + points * [side, 1, 1],
+                arm_r * np.array([0.6, 0.5, 0.4, 0.3]),
+                [side_name(side, n) for n in ("wing_1", "wing_2", "wing_3", "wing_end")],
+            )
             for joint, end in zip(joints[:-1], joints[1:]):
                 a, b = body.positions[joint], body.positions[end]
                 chord = span * rng.uniform(0.15, 0.3)
                 bone = unit(b - a)
                 fall = unit(-Y - (-Y @ bone) * bone)
-                body.part(plate(a + fall * chord * 0.4, b + fall * chord * 0.4, chord * 0.5, np.cross(bone, fall)), joint)
+                body.part(
+                    plate(a + fall * chord * 0.4, b + fall * chord * 0.4, chord * 0.5, np.cross(bone, fall)),
+                    joint,
+                )
 
 
 def _mitten(body: Body, rng, wrist: int, arm_r: float, name: str) -> None:
@@ -217,7 +328,9 @@ def _hands(body: Body, rng, wrists: list[int], arm_r: float) -> None:
     fingers = int(counts[int(rng.choice(len(counts), p=list(DIGITS.values())))])
     phalanges = int(rng.integers(2, 4))
     while fingers and 2 * fingers * (phalanges + 1) > body.room():
-        fingers, phalanges = (fingers, phalanges - 1) if phalanges > 2 else (fingers - 1 if fingers > 2 else 0, 3)
+        fingers, phalanges = (
+            (fingers, phalanges - 1) if phalanges > 2 else (fingers - 1 if fingers > 2 else 0, 3)
+        )
     thin = rng.random() < 0.3
     finger_r = arm_r * (rng.uniform(0.14, 0.2) if thin else rng.uniform(0.22, 0.32))
     reach = rng.uniform(0.45, 0.9)
@@ -240,8 +353,19 @@ def _hands(body: Body, rng, wrists: list[int], arm_r: float) -> None:
                 base = palm_end + front * offset
                 heading = rotate(direction, palm_up, 8 * offset / arm_r)
                 if name == "thumb":
-                    base, heading = start + direction * length * 0.2 + front * arm_r * 0.8, unit(direction + front)
+                    base, heading = (
+                        start + direction * length * 0.2 + front * arm_r * 0.8,
+                        unit(direction + front),
+                    )
                 seg = length * reach * rng.uniform(0.9, 1.1) / phalanges
                 curl = rng.uniform(0, 25)
-                points = bent_points(base, heading, np.full(phalanges, seg), -front * side, np.full(phalanges, curl))
-                body.chain(wrist, points, np.full(phalanges + 1, finger_r), chain_names(side_name(side, name), phalanges + 1), connect=False)
+                points = bent_points(
+                    base, heading, np.full(phalanges, seg), -front * side, np.full(phalanges, curl)
+                )
+                body.chain(
+                    wrist,
+                    points,
+                    np.full(phalanges + 1, finger_r),
+                    chain_names(side_name(side, name), phalanges + 1),
+                    connect=False,
+                )

@@ -12,6 +12,7 @@ over that are not solid themselves, such as the cone of a skirt), `thickness` th
 that it does not cover keep it away too, so a neck, a forearm or a leg that passes through
 a shirt, a sleeve or a skirt leaves an opening around it.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
@@ -102,7 +103,9 @@ class Layers:
         low, high = self.body.bounds()
         for item in self.items:
             if isinstance(item, Shell):
-                boxes = [self.body.parts[i].bounds() for i in item.covers] + [hull.bounds() for hull in item.hulls]
+                boxes = [self.body.parts[i].bounds() for i in item.covers] + [
+                    hull.bounds() for hull in item.hulls
+                ]
                 grow = item.reach()
             else:
                 boxes, grow = [part.bounds() for part in item.parts], 0.0
@@ -178,8 +181,13 @@ class Layers:
                     window = on_grid(hull, origin, step, shape, shell_margin[shell_index])
                     if window is not None:
                         values[window[0]] = smooth_min(values[window[0]], window[1], blend)
-                cuts = [sum((axes[d] - point[d]).reshape([-1 if e == d else 1 for e in range(3)]) * normal[d]
-                            for d in range(3)) for point, normal in item.cuts]
+                cuts = [
+                    sum(
+                        (axes[d] - point[d]).reshape([-1 if e == d else 1 for e in range(3)]) * normal[d]
+                        for d in range(3)
+                    )
+                    for point, normal in item.cuts
+                ]
                 raw = _shell(values, item, cuts)
                 shell_index += 1
             raws.append(raw)

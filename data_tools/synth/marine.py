@@ -2,11 +2,27 @@
 sometimes thin barbels and eyeballs; from deep-bodied to eel-like, swimming straight, swaying or
 turning) and cephalopods (octopus and squid: a mantle over a head ringed with curling arms).
 """
+
 from __future__ import annotations
 
 import numpy as np
 
-from .bodies import X, Y, Z, Body, chain_names, curve_points, mirror, plate, rotate, segment_ellipsoid, side_name, sphere, tapered, unit
+from .bodies import (
+    Body,
+    X,
+    Y,
+    Z,
+    chain_names,
+    curve_points,
+    mirror,
+    plate,
+    rotate,
+    segment_ellipsoid,
+    side_name,
+    sphere,
+    tapered,
+    unit,
+)
 from .features import THIN, eyeballs
 
 TURN, BARBELS, EYEBALLS = 0.15, 0.25, 0.4
@@ -28,7 +44,10 @@ def fish(rng: np.random.Generator) -> Body:
 
     def centre(u):  # the body line, u = 0 at the nose to 1 at the base of the tail
         u = np.asarray(u, float)
-        return np.stack([sway * u * np.sin(2 * np.pi * waves * u + phase) + turn * u**2, 0.02 * np.sin(3 * u), 0.5 - u], -1)
+        return np.stack(
+            [sway * u * np.sin(2 * np.pi * waves * u + phase) + turn * u**2, 0.02 * np.sin(3 * u), 0.5 - u],
+            -1,
+        )
 
     def thickness(u):  # blunt head, deepest a third of the way back, thin at the tail
         u = np.asarray(u, float)
@@ -38,7 +57,9 @@ def fish(rng: np.random.Generator) -> Body:
     u = np.concatenate([[0.04, head_at / 2, head_at], np.linspace(head_at, 1.0, segments + 1)[1:]])
     root = body.joint("root", centre(u[2]))
     head_points = centre(u[2::-1])
-    _, nose = body.trunk(root, head_points, ["head", "head_end"], width * thickness(u[2::-1]), height * thickness(u[2::-1]))
+    _, nose = body.trunk(
+        root, head_points, ["head", "head_end"], width * thickness(u[2::-1]), height * thickness(u[2::-1])
+    )
     names = [f"spine_{i}" for i in range(1, segments)] + ["tail_fin"]
     spine = body.trunk(root, centre(u[2:]), names, width * thickness(u[2:]), height * thickness(u[2:]))
     tail = body.positions[spine[-1]]
@@ -94,18 +115,39 @@ def _fins(body: Body, rng, spine: list[int], centre, thickness, width: float, he
         at = 0.3
         base = centre(at) + mirror([width * thickness(at) * 0.7, -height * thickness(at) * 0.3, 0], side)
         direction = mirror(unit([1, rng.uniform(-0.8, 0.2), -rng.uniform(0.5, 2)]), side)
-        fin(base, direction, height * rng.uniform(0.6, 1.2), height * 0.3, np.cross(direction, Z), chain_names(side_name(side, "pectoral_fin"), count))
+        fin(
+            base,
+            direction,
+            height * rng.uniform(0.6, 1.2),
+            height * 0.3,
+            np.cross(direction, Z),
+            chain_names(side_name(side, "pectoral_fin"), count),
+        )
     if rng.random() < 0.8:
         at = rng.uniform(0.35, 0.55)
         base = centre(at) + Y * height * thickness(at) * 0.8
         direction = unit([0, 1, -rng.uniform(0.3, 1.5)])
-        fin(base, direction, height * rng.uniform(0.5, 1.2), height * rng.uniform(0.3, 0.8), X, chain_names("dorsal_fin", int(rng.integers(2, 4))))
+        fin(
+            base,
+            direction,
+            height * rng.uniform(0.5, 1.2),
+            height * rng.uniform(0.3, 0.8),
+            X,
+            chain_names("dorsal_fin", int(rng.integers(2, 4))),
+        )
     if rng.random() < 0.5:
         at = rng.uniform(0.45, 0.6)
         for side in (1, -1):
             base = centre(at) + mirror([width * thickness(at) * 0.4, -height * thickness(at) * 0.8, 0], side)
             direction = mirror(unit([0.5, -1, -1]), side)
-            fin(base, direction, height * 0.5, height * 0.15, np.cross(direction, Z), chain_names(side_name(side, "pelvic_fin"), 2))
+            fin(
+                base,
+                direction,
+                height * 0.5,
+                height * 0.15,
+                np.cross(direction, Z),
+                chain_names(side_name(side, "pelvic_fin"), 2),
+            )
     if rng.random() < 0.4:
         at = rng.uniform(0.7, 0.8)
         base = centre(at) - Y * height * thickness(at) * 0.8
@@ -132,7 +174,15 @@ def cephalopod(rng: np.random.Generator) -> Body:
     if squid:
         for side in (1, -1):
             edge = points[-1] + mirror([girth * 0.5, 0, 0], side) - tilt * size * 0.15
-            body.part(plate(points[-1] - tilt * size * 0.35, edge + mirror([girth * 0.6, 0, 0], side), girth * 0.35, np.cross(tilt, X)), mantle[1])
+            body.part(
+                plate(
+                    points[-1] - tilt * size * 0.35,
+                    edge + mirror([girth * 0.6, 0, 0], side),
+                    girth * 0.35,
+                    np.cross(tilt, X),
+                ),
+                mantle[1],
+            )
     arms = 8
     per_arm = int(rng.integers(2, 5)) if squid else int(rng.integers(3, 7))
     span = head_r * (rng.uniform(2, 4) if squid else rng.uniform(3, 6))
@@ -145,7 +195,11 @@ def cephalopod(rng: np.random.Generator) -> Body:
         joints = per_arm + 2 if tentacle else per_arm
         length = span * (rng.uniform(1.8, 2.5) if tentacle else rng.uniform(0.8, 1.2))
         heading = unit(ring - Y * droop)
-        points = curve_points(rng, base, heading, length, joints, rng.uniform(-160, 160) / (3 if squid else 1), 8)
+        points = curve_points(
+            rng, base, heading, length, joints, rng.uniform(-160, 160) / (3 if squid else 1), 8
+        )
         name = f"tentacle_{k - arms + 1}" if tentacle else f"arm_{k + 1}"
-        body.chain(head, points, tapered(head_r * 0.3, head_r * 0.07, joints + 1), chain_names(name, joints + 1))
+        body.chain(
+            head, points, tapered(head_r * 0.3, head_r * 0.07, joints + 1), chain_names(name, joints + 1)
+        )
     return body

@@ -6,6 +6,7 @@ from the parts' surface area; parts are thickened to a radius the grid can resol
 limbs neither vanish nor break into islands. Loose layers (clothing, props; see `layers`) are
 meshed in the same grid as separate closed pieces, and every vertex is labelled with its layer.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -116,5 +117,7 @@ def defects(solid: Solid, joints: np.ndarray) -> list[str]:
     if len(body_pieces) != 1:
         problems.append(f"the body is in {len(body_pieces)} pieces")
     present = np.bincount(solid.labels, minlength=len(solid.layers.items) + 1)
-    problems += [f"{item.kind}: lost in meshing" for item, count in zip(solid.layers.items, present[1:]) if count == 0]
+    problems += [
+        f"{item.kind}: lost in meshing" for item, count in zip(solid.layers.items, present[1:]) if count == 0
+    ]
     return problems

@@ -2,11 +2,12 @@
 wheeled vehicles. Every part is moved by one joint (skinned one-hot to it), as in rigged
 product models; the parts are posed at random (doors ajar, drawers pulled, arms bent).
 """
+
 from __future__ import annotations
 
 import numpy as np
 
-from .bodies import X, Y, Z, Body, box, cylinder, rotate, unit
+from .bodies import Body, X, Y, Z, box, cylinder, rotate, unit
 from .sdf import RoundCone
 
 
@@ -59,7 +60,12 @@ def cabinet(rng: np.random.Generator) -> Body:
     if legs:
         for sx in (-1, 1):
             for sz in (-1, 1):
-                body.part(cylinder([sx * width * 0.42, legs / 2 + 0.01, sz * depth * 0.4], Y, 0.02, legs / 2 + 0.01), carcass)
+                body.part(
+                    cylinder(
+                        [sx * width * 0.42, legs / 2 + 0.01, sz * depth * 0.4], Y, 0.02, legs / 2 + 0.01
+                    ),
+                    carcass,
+                )
     columns = _cabinet_layout(rng)
     thickness = rng.uniform(0.015, 0.03)
     front = depth / 2 + thickness * 0.3  # panels sink a little into the carcass so they join it
@@ -82,8 +88,10 @@ def cabinet(rng: np.random.Generator) -> Body:
 def _cabinet_layout(rng) -> list[tuple[str, int]]:
     """Columns of (kind, cells), with 4 to 12 panels in all."""
     while True:
-        columns = [("door", int(rng.integers(1, 3))) if rng.random() < 0.5 else ("drawer", int(rng.integers(2, 5)))
-                   for _ in range(int(rng.integers(1, 4)))]
+        columns = [
+            ("door", int(rng.integers(1, 3))) if rng.random() < 0.5 else ("drawer", int(rng.integers(2, 5)))
+            for _ in range(int(rng.integers(1, 4)))
+        ]
         if sum(cells for _, cells in columns) >= 4:
             return columns
 
@@ -105,7 +113,9 @@ def _door(body: Body, rng, carcass: int, name: str, centre: np.ndarray, half: np
     body.part(box(swing(handle), [0.008, min(half[1] * 0.3, 0.05), 0.012], forward), joint)
 
 
-def _drawer(body: Body, rng, carcass: int, name: str, centre: np.ndarray, half: np.ndarray, depth: float) -> None:
+def _drawer(
+    body: Body, rng, carcass: int, name: str, centre: np.ndarray, half: np.ndarray, depth: float
+) -> None:
     """A drawer front with its box behind it, pulled out part way."""
     pull = rng.uniform(0, 0.7) * depth if rng.random() < 0.6 else 0.0
     front = centre + Z * pull
@@ -148,7 +158,10 @@ def robot_arm(rng: np.random.Generator) -> Body:
         gap = r * rng.uniform(0.6, 1.8)
         for sign, name in ((1, "finger_l"), (-1, "finger_r")):
             finger = body.joint(name, palm + side * sign * gap + heading * r * 0.5, flange)
-            body.part(box(body.positions[finger] + heading * r * 1.2, [r * 0.3, r * 0.5, r * 1.6], heading, side), finger)
+            body.part(
+                box(body.positions[finger] + heading * r * 1.2, [r * 0.3, r * 0.5, r * 1.6], heading, side),
+                finger,
+            )
     else:
         body.part(RoundCone(at, at + heading * r * 4, r * 0.6, r * 0.15), flange)
         body.joint("tool_end", at + heading * r * 3.5, flange)
@@ -168,7 +181,9 @@ def vehicle(rng: np.random.Generator) -> Body:
     for k, z in enumerate(np.linspace(length * 0.35, -length * 0.35, axles)):
         for side, letter in ((1, "l"), (-1, "r")):
             hub = np.array([side * (width / 2 - wheel_w * 0.3), wheel_r, z])
-            body.part(cylinder(hub, X, wheel_r, wheel_w / 2), body.joint(f"wheel_{k + 1}_{letter}", hub, chassis))
+            body.part(
+                cylinder(hub, X, wheel_r, wheel_w / 2), body.joint(f"wheel_{k + 1}_{letter}", hub, chassis)
+            )
     top = centre[1] + height / 2
     if rng.random() < 0.8:
         cabin = np.array([width / 2 * 0.9, rng.uniform(0.06, 0.14), length * rng.uniform(0.15, 0.35)])
@@ -189,6 +204,8 @@ def vehicle(rng: np.random.Generator) -> Body:
         aim = rotate(rotate(Z, X, -rng.uniform(0, 30)), Y, rng.uniform(-180, 180))
         barrel = body.joint("barrel", body.positions[turret] + unit(aim * [1, 0, 1]) * ring * 0.8, turret)
         reach = length * rng.uniform(0.4, 0.7)
-        body.part(RoundCone(body.positions[barrel], body.positions[barrel] + aim * reach, 0.015, 0.012), barrel)
+        body.part(
+            RoundCone(body.positions[barrel], body.positions[barrel] + aim * reach, 0.015, 0.012), barrel
+        )
         body.joint("barrel_end", body.positions[barrel] + aim * reach * 0.95, barrel)
     return body

@@ -7,18 +7,26 @@ to the joint that carries it: a hat or a helmet (head), a backpack (chest), a be
 sword or a staff (right wrist), a shield (left elbow, on the forearm); and for animals a collar
 (neck) and a saddle (back).
 """
+
 from __future__ import annotations
 
 import numpy as np
 
-from .bodies import X, Y, Z, Body, box, cylinder, sphere, unit
+from .bodies import Body, X, Y, Z, box, cylinder, sphere, unit
 from .layers import Prop, Shell
 from .sdf import RoundCone
 
 # outfit: probability (the same in every pose that allows it; robes and skirts need legs
 # straight below the hips, so crouching and sitting characters wear trousers instead)
-OUTFITS = {"none": 0.45, "shirt": 0.15, "trousers": 0.10, "shirt_trousers": 0.10, "robe": 0.08, "skirt": 0.06,
-           "shirt_skirt": 0.06}
+OUTFITS = {
+    "none": 0.45,
+    "shirt": 0.15,
+    "trousers": 0.10,
+    "shirt_trousers": 0.10,
+    "robe": 0.08,
+    "skirt": 0.06,
+    "shirt_skirt": 0.06,
+}
 HEADWEAR = {"none": 0.8, "hat": 0.12, "helmet": 0.08}
 HELD = {"none": 0.85, "sword": 0.1, "staff": 0.05}  # in the right hand
 BACKPACK, BELT, SHIELD = 0.12, 0.12, 0.1
@@ -44,7 +52,9 @@ def dress(body: Body, rng, standing: bool, head_centre, head_r: float, up, hip_r
     # clothing comes after the props, so it opens around a backpack or a shield on a sleeve
     outfit = str(rng.choice(list(OUTFITS), p=list(OUTFITS.values())))
     if not standing:
-        outfit = {"robe": "shirt_trousers", "skirt": "trousers", "shirt_skirt": "shirt_trousers"}.get(outfit, outfit)
+        outfit = {"robe": "shirt_trousers", "skirt": "trousers", "shirt_skirt": "shirt_trousers"}.get(
+            outfit, outfit
+        )
     waist = body.positions[spine[0]] * 0.4 + body.positions[pelvis] * 0.6
     cut_waist = ((waist, Y),)
     hulls = ()
@@ -67,7 +77,16 @@ def dress(body: Body, rng, standing: bool, head_centre, head_r: float, up, hip_r
         band = rng.uniform(0.015, 0.03)
         cuts = ((waist + Y * band, Y), (waist - Y * band, -Y))
         # over a skirt or a robe it goes round the cone they hang over, as they do
-        body.wear(Shell("belt", body.parts_of([pelvis, spine[0]]), hulls, cuts, owner=pelvis, over=int(outfit != "none")))
+        body.wear(
+            Shell(
+                "belt",
+                body.parts_of([pelvis, spine[0]]),
+                hulls,
+                cuts,
+                owner=pelvis,
+                over=int(outfit != "none"),
+            )
+        )
 
 
 def _drape(body: Body, rng, pelvis: int, hip_r: float, down_to: str) -> tuple[tuple, tuple]:
@@ -121,16 +140,25 @@ def _held(body: Body, rng, kind: str, wrist: int) -> None:
     if kind == "staff":
         length = rng.uniform(0.5, 1.0)
         axis = unit(Y + thumb * rng.uniform(0, 0.5))
-        parts = (RoundCone(grip - axis * length * 0.6, grip + axis * length * 0.4, 0.012, 0.012),
-                 sphere(grip + axis * length * 0.42, rng.uniform(0.02, 0.04)))
+        parts = (
+            RoundCone(grip - axis * length * 0.6, grip + axis * length * 0.4, 0.012, 0.012),
+            sphere(grip + axis * length * 0.42, rng.uniform(0.02, 0.04)),
+        )
     else:
         blade = rng.uniform(0.25, 0.55)
         axis = unit(thumb + Y * rng.uniform(-0.3, 0.6))
         across = unit(np.cross(axis, direction))
         guard = grip + axis * 0.05
-        parts = (RoundCone(grip - axis * 0.05, guard, 0.01, 0.01),
-                 box(guard, [rng.uniform(0.03, 0.06), 0.008, 0.008], forward=axis, up=across),
-                 box(guard + axis * blade / 2, [rng.uniform(0.012, 0.025), 0.004, blade / 2], forward=axis, up=across))
+        parts = (
+            RoundCone(grip - axis * 0.05, guard, 0.01, 0.01),
+            box(guard, [rng.uniform(0.03, 0.06), 0.008, 0.008], forward=axis, up=across),
+            box(
+                guard + axis * blade / 2,
+                [rng.uniform(0.012, 0.025), 0.004, blade / 2],
+                forward=axis,
+                up=across,
+            ),
+        )
     body.wear(Prop(kind, wrist, parts))
 
 
@@ -145,7 +173,11 @@ def _shield(body: Body, rng, elbow: int, wrist: int) -> None:
     size = rng.uniform(0.07, 0.13)
     centre = (a + b) / 2 + outward * rng.uniform(0.05, 0.08)
     round_shield = rng.random() < 0.6
-    shape = cylinder(centre, outward, size, 0.006) if round_shield else box(centre, [size, 0.006, size * 1.2], along, outward)
+    shape = (
+        cylinder(centre, outward, size, 0.006)
+        if round_shield
+        else box(centre, [size, 0.006, size * 1.2], along, outward)
+    )
     body.wear(Prop("shield", elbow, (shape,)))
 
 
@@ -164,6 +196,11 @@ def collar_and_saddle(body: Body, rng, neck: int, spine: list[int], collar: floa
         middle = np.asarray(body.positions[spine[k]])
         along = unit(body.positions[spine[k]] - body.positions[body.parents[spine[k]]])
         length = rng.uniform(0.06, 0.12)
-        cuts = ((middle + along * length, along), (middle - along * length, -along),
-                (middle - Y * rng.uniform(0.0, 0.04), -Y))
-        body.wear(Shell("saddle", body.parts_of([body.parents[spine[k]], spine[k]]), (), cuts, owner=spine[k]))
+        cuts = (
+            (middle + along * length, along),
+            (middle - along * length, -along),
+            (middle - Y * rng.uniform(0.0, 0.04), -Y),
+        )
+        body.wear(
+            Shell("saddle", body.parts_of([body.parents[spine[k]], spine[k]]), (), cuts, owner=spine[k])
+        )

@@ -5,6 +5,7 @@ surface area (to choose the meshing resolution) and how to thicken itself to a m
 (so no part is thinner than the grid can resolve). Shapes follow Inigo Quilez's distance
 functions (https://iquilezles.org/articles/distfunctions/).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
@@ -232,8 +233,9 @@ class Union:
         return values
 
 
-def on_grid(part, origin: np.ndarray, step: float, shape: tuple[int, int, int],
-            margin: float) -> tuple[tuple[slice, ...], np.ndarray] | None:
+def on_grid(
+    part, origin: np.ndarray, step: float, shape: tuple[int, int, int], margin: float
+) -> tuple[tuple[slice, ...], np.ndarray] | None:
     """The block of nodes of the grid `origin + step * (i, j, k)` within `margin` of the part's
     box, and the part's signed distance on it; None when the block is empty."""
     low, high = part.bounds()

@@ -16,6 +16,7 @@ Articulated objects are rigid: each vertex goes wholly to the joint that moves i
 So are rigid items (props, helmets, belts: see `layers`), wholly to the joint that carries them;
 cloth is skinned as the body is, from the body parts under it.
 """
+
 from __future__ import annotations
 
 import numpy as np

@@ -6,6 +6,7 @@ one child process rigs them all (`job.RigJob`), and each rigged GLB is imported:
 the mesh parented and skinned by vertex groups, in the original's place; the original is hidden.
 From the UI the operator is modal (progress bar, Esc cancels); from a script it waits.
 """
+
 import shutil
 import tempfile
 import time
@@ -32,14 +33,22 @@ class RigLightningPreferences(bpy.types.AddonPreferences):
     bl_idname = __name__  # the add-on's module name: Blender keys preferences by it
 
     executable: bpy.props.StringProperty(
-        name="rig-lightning program", subtype="FILE_PATH",
-        description="Path of the rig-lightning program; empty: the one on PATH")
+        name="rig-lightning program",
+        subtype="FILE_PATH",
+        description="Path of the rig-lightning program; empty: the one on PATH",
+    )
     model: bpy.props.StringProperty(
-        name="Model", subtype="FILE_PATH",
-        description="An exported model folder or a .ckpt; empty: the model shipped with rig_lightning")
+        name="Model",
+        subtype="FILE_PATH",
+        description="An exported model folder or a .ckpt; empty: the model shipped with rig_lightning",
+    )
     samples: bpy.props.IntProperty(
-        name="Samples", default=0, min=0, max=64,
-        description="Candidate skeletons per mesh, the most likely kept; 0: the model's own setting")
+        name="Samples",
+        default=0,
+        min=0,
+        max=64,
+        description="Candidate skeletons per mesh, the most likely kept; 0: the model's own setting",
+    )
     seed: bpy.props.IntProperty(name="Seed", default=0, min=0, description="Seeds the sampling")
 
     def draw(self, context):
@@ -115,8 +124,9 @@ class RIG_LIGHTNING_OT_rig(bpy.types.Operator):
                 write_obj(obj, depsgraph, path)
                 self.sources[path] = obj.name
             model = bpy.path.abspath(settings.model) if settings.model else ""
-            command = job.rig_command(executable, list(self.sources), self.folder / "rigged", settings.samples,
-                                      settings.seed, model)
+            command = job.rig_command(
+                executable, list(self.sources), self.folder / "rigged", settings.samples, settings.seed, model
+            )
             self.run = job.RigJob(command, self.folder / "rigged")
         except (job.RigJobError, OSError) as error:  # a program that does not start, a full disk
             shutil.rmtree(self.folder, ignore_errors=True)

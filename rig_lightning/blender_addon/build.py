@@ -5,6 +5,7 @@
 The zip holds one folder, `rig_lightning_addon/` (the module name Blender registers): `addon.py`
 as its `__init__.py` and `job.py`. Entries carry a fixed date, so the same sources give the same zip.
 """
+
 from __future__ import annotations
 
 import sys

@@ -6,6 +6,7 @@ gives the progress, every other line is kept, and the last one is the message of
 fails as a whole (the command's one-line usage error, or a traceback's last line). Per-mesh
 results and errors come from the run's `summary.json` (docs/downstream.md).
 """
+
 from __future__ import annotations
 
 import json
@@ -44,13 +45,16 @@ def find_executable(setting: str = "") -> str:
         return str(path)
     found = shutil.which(EXECUTABLE)
     if found is None:
-        raise RigJobError(f"{EXECUTABLE} is not on PATH: install rig_lightning, or set the path of its "
-                          f"{EXECUTABLE} program in the add-on's preferences")
+        raise RigJobError(
+            f"{EXECUTABLE} is not on PATH: install rig_lightning, or set the path of its "
+            f"{EXECUTABLE} program in the add-on's preferences"
+        )
     return found
 
 
-def rig_command(executable: str, inputs: list[Path], out: Path, samples: int = 0, seed: int = 0,
-                model: str = "") -> list[str]:
+def rig_command(
+    executable: str, inputs: list[Path], out: Path, samples: int = 0, seed: int = 0, model: str = ""
+) -> list[str]:
     """The `rig-lightning rig` command line for mesh files `inputs`, outputs into folder `out`.
     `samples` 0 and `model` empty leave the choice to rig-lightning (the model's setting, the
     shipped model). Only options spelled without a word separator are used, so `--max-joints`
@@ -69,7 +73,10 @@ class RigJob:
         self.started = time.monotonic()
         try:
             self._process = subprocess.Popen(
-                command, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                command,
+                stdin=subprocess.DEVNULL,
+                stdout=subprocess.PIPE,
+                stderr=subprocess.STDOUT,
                 creationflags=getattr(subprocess, "CREATE_NO_WINDOW", 0),  # no console window on Windows
             )
         except OSError as error:

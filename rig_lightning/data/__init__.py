@@ -1,4 +1,5 @@
 """The data layer: WebDataset shard streams and `RigDataModule` (docs/data_pipeline.md)."""
+
 from rig_lightning.data.examples import Example, ExampleConfig, TooManyJoints, collate, make_example
 from rig_lightning.data.sampling import sample_surface
 from rig_lightning.data.sources import resolve_datasets, resolve_urls

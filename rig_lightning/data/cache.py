@@ -7,6 +7,7 @@ time; only the surface draws, the sibling order and the pose change. `AssetCache
 `Surface` by (shard URL, key), up to a budget of bytes. The stream still reads every sample's
 bytes from its shard, so the order of samples, and every example, are those of a run without it.
 """
+
 from __future__ import annotations
 
 import logging
@@ -63,7 +64,12 @@ class AssetCache:
                 self.entries[name], self.bytes = entry, self.bytes + size
             else:
                 self.full = True
-                log.info("%s data: the asset cache is full at %d assets (%.0f MB of %.0f); the others are "
-                         "decoded each time they are read", self.split, len(self.entries), self.bytes / 2**20,
-                         self.max_bytes / 2**20)
+                log.info(
+                    "%s data: the asset cache is full at %d assets (%.0f MB of %.0f); the others are "
+                    "decoded each time they are read",
+                    self.split,
+                    len(self.entries),
+                    self.bytes / 2**20,
+                    self.max_bytes / 2**20,
+                )
         return entry

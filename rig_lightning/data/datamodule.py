@@ -2,6 +2,7 @@
 
 Its `__init__` arguments are the `data:` section of the LightningCLI configs.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -32,8 +33,11 @@ def splits_read(stage: str | None, specs: dict[str, object]) -> list[str]:
     """The splits that `stage` reads given the data `specs` (split -> spec or None): the ones it
     may use that are set, and the one it cannot do without even when unset."""
     required = _REQUIRED_SPLIT.get(stage)
-    return [split for split in _SPLITS_OF_STAGE.get(stage, ("train", "val", "test"))
-            if specs.get(split) is not None or split == required]
+    return [
+        split
+        for split in _SPLITS_OF_STAGE.get(stage, ("train", "val", "test"))
+        if specs.get(split) is not None or split == required
+    ]
 
 
 class EpochLoader(DataLoader):
@@ -142,11 +146,11 @@ class RigDataModule(L.LightningDataModule):
         self.specs = {"train": train, "val": val, "test": test}
         self.train_weights = train_weights
         # Built here so that a bad value fails when the CLI builds the module.
-        self.train_config = ExampleConfig(num_points, max_joints, sibling_order, pose_probability,
-                                          max_angle)
+        self.train_config = ExampleConfig(num_points, max_joints, sibling_order, pose_probability, max_angle)
         # evaluation is deterministic: a spatial order stays, a random one becomes index order
-        self.eval_config = ExampleConfig(num_points, max_joints,
-                                         "spatial" if sibling_order == "spatial" else "index")
+        self.eval_config = ExampleConfig(
+            num_points, max_joints, "spatial" if sibling_order == "spatial" else "index"
+        )
         self.batch_size = batch_size
         self.num_workers = num_workers
         self.batches_per_epoch = batches_per_epoch
@@ -172,10 +176,14 @@ class RigDataModule(L.LightningDataModule):
         world_size = 1 if self.trainer is None else self.trainer.world_size
         train = self.datasets.get("train")
         if train and self.train_weights is not None and len(self.train_weights) != len(train):
-            raise ValueError(f"train_weights has {len(self.train_weights)} entries for {len(train)} train datasets")
+            raise ValueError(
+                f"train_weights has {len(self.train_weights)} entries for {len(train)} train datasets"
+            )
         if train and not self.resampled and min(map(len, train)) < world_size:
-            raise ValueError(f"resampled=False needs at least one shard per rank ({world_size}) in every "
-                             f"train dataset; the smallest has {min(map(len, train))}")
+            raise ValueError(
+                f"resampled=False needs at least one shard per rank ({world_size}) in every "
+                f"train dataset; the smallest has {min(map(len, train))}"
+            )
 
     def _publish_rank(self) -> None:
         # WebDataset's split_by_node reads RANK / WORLD_SIZE; Lightning sets neither, and workers
@@ -206,8 +214,11 @@ class RigDataModule(L.LightningDataModule):
         return self.trainer.strategy if isinstance(self.trainer, L.Trainer) else None
 
     def _loader_kwargs(self) -> dict:
-        return {"num_workers": self.num_workers, "pin_memory": torch.cuda.is_available(),
-                "worker_init_fn": ignore_run_signals}
+        return {
+            "num_workers": self.num_workers,
+            "pin_memory": torch.cuda.is_available(),
+            "worker_init_fn": ignore_run_signals,
+        }
 
     def _resolved(self, split: str) -> list[list[str]]:
         if split not in self.datasets:

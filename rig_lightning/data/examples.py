@@ -14,6 +14,7 @@ The steps for one asset (docs/data_pipeline.md):
 
 The batch layout is docs/contracts.md; joints are padded to `max_joints`.
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -26,7 +27,6 @@ import torch
 from rig_lightning.data.sampling import Surface
 from rig_lightning.io.shards import Asset
 from rig_lightning.rig import Frame, bfs_order, pose_augment, reindex_parents
-
 
 SiblingOrder = Literal["index", "random", "spatial"]
 SIBLING_ORDERS = get_args(SiblingOrder)
@@ -55,10 +55,14 @@ class ExampleConfig:
         if self.sibling_order not in SIBLING_ORDERS:
             raise ValueError(f"sibling_order {self.sibling_order!r} must be one of {SIBLING_ORDERS}")
         if self.num_points < 1 or self.max_joints < 1:
-            raise ValueError(f"num_points ({self.num_points}) and max_joints ({self.max_joints}) must be >= 1")
+            raise ValueError(
+                f"num_points ({self.num_points}) and max_joints ({self.max_joints}) must be >= 1"
+            )
         if not 0 <= self.pose_probability <= 1 or self.max_angle < 0:
-            raise ValueError(f"pose_probability {self.pose_probability} must lie in [0, 1] and "
-                             f"max_angle {self.max_angle} must be >= 0")
+            raise ValueError(
+                f"pose_probability {self.pose_probability} must lie in [0, 1] and "
+                f"max_angle {self.max_angle} must be >= 0"
+            )
 
 
 @dataclass
@@ -86,8 +90,9 @@ def key_generator(seed: int, key: str) -> np.random.Generator:
     return np.random.default_rng([seed, digest])
 
 
-def make_example(asset: Asset, config: ExampleConfig, rng: np.random.Generator,
-                 surface: Surface | None = None) -> Example:
+def make_example(
+    asset: Asset, config: ExampleConfig, rng: np.random.Generator, surface: Surface | None = None
+) -> Example:
     """The example of one decoded asset; raises TooManyJoints or RigError/ValueError. `surface`
     is the asset's mesh ready for sampling (`Surface.of(asset.vertices, asset.faces)`, made here
     when not given: a cache hands in the one it keeps)."""

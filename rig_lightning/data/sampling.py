@@ -5,6 +5,7 @@ command for meshes at inference, so it takes plain numpy arrays and a seeded gen
 `Surface` holds what every draw from one mesh shares (the faces' cumulative areas and unit
 normals), so a training worker that keeps it (`data.cache`) pays for it once per asset.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -47,12 +48,15 @@ class Surface:
         """Bytes of the arrays this surface adds to its mesh's vertices and faces."""
         return self.cdf.nbytes + self.normals.nbytes
 
-    def sample(self, weights: np.ndarray | None, num_points: int,
-               rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    def sample(
+        self, weights: np.ndarray | None, num_points: int, rng: np.random.Generator
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
         """`num_points` samples of this surface: see `sample_surface`."""
         # Inverse-CDF sampling of faces by area; cheaper than rng.choice(p=...) for large meshes.
-        chosen = np.minimum(np.searchsorted(self.cdf, rng.random(num_points) * self.cdf[-1], side="right"),
-                            len(self.faces) - 1)
+        chosen = np.minimum(
+            np.searchsorted(self.cdf, rng.random(num_points) * self.cdf[-1], side="right"),
+            len(self.faces) - 1,
+        )
         # Uniform barycentric coordinates: fold points of the unit square's upper triangle back.
         u, v = rng.random(num_points), rng.random(num_points)
         fold = u + v > 1

@@ -12,6 +12,7 @@ Local paths are checked here, so that a typo fails at set-up with a message nami
 instead of as an empty stream inside a worker. Remote URLs and `pipe:` commands are passed
 through unchecked (never build `pipe:` URLs from untrusted input: they run a shell command).
 """
+
 from __future__ import annotations
 
 import glob

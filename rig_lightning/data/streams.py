@@ -12,6 +12,7 @@ warning naming the shard and key, and counted; each batch carries the counts of 
 since its previous batch in `batch["__skipped__"]` (keys `"{split}/{reason}"`), which
 `RigDataModule.on_before_batch_transfer` removes and adds up in the main process.
 """
+
 from __future__ import annotations
 
 import logging
@@ -27,7 +28,14 @@ from torch.utils.data import IterableDataset
 from webdataset.tariterators import tarfile_samples
 
 from rig_lightning.data.cache import AssetCache
-from rig_lightning.data.examples import Example, ExampleConfig, TooManyJoints, collate, key_generator, make_example
+from rig_lightning.data.examples import (
+    Example,
+    ExampleConfig,
+    TooManyJoints,
+    collate,
+    key_generator,
+    make_example,
+)
 
 log = logging.getLogger(__name__)
 
@@ -87,8 +95,15 @@ class _Stream(IterableDataset):
     """What both streams share: shard URLs, example making, batching and skip counting. Decoded
     assets are kept in each worker's `AssetCache` up to `cache_bytes` (0: decoded every time)."""
 
-    def __init__(self, split: str, datasets: list[list[str]], config: ExampleConfig, batch_size: int, seed: int,
-                 cache_bytes: int = 0):
+    def __init__(
+        self,
+        split: str,
+        datasets: list[list[str]],
+        config: ExampleConfig,
+        batch_size: int,
+        seed: int,
+        cache_bytes: int = 0,
+    ):
         super().__init__()
         self.split = split
         self.datasets = datasets
@@ -181,8 +196,10 @@ class TrainStream(_Stream):
             return num_workers
         shards = min(len(urls[rank::world_size]) for urls in self.datasets)
         if shards == 0:
-            raise DataError(f"rank {rank} of {world_size} gets no train shard: with resampled=False every "
-                            "train dataset needs at least one shard per rank (better: ranks x workers)")
+            raise DataError(
+                f"rank {rank} of {world_size} gets no train shard: with resampled=False every "
+                "train dataset needs at least one shard per rank (better: ranks x workers)"
+            )
         return min(num_workers, shards)
 
     def __iter__(self) -> Iterator[dict]:
@@ -192,12 +209,16 @@ class TrainStream(_Stream):
             return
         # This worker's share of the rank's batches (they add up to batches_per_epoch).
         quota = self.batches_per_epoch // active + (worker < self.batches_per_epoch % active)
-        seeds = np.random.SeedSequence([self.seed, rank, worker, self.epoch]).generate_state(len(self.datasets) + 1)
+        seeds = np.random.SeedSequence([self.seed, rank, worker, self.epoch]).generate_state(
+            len(self.datasets) + 1
+        )
         rng = np.random.default_rng(seeds[-1])
         sources = []
         for urls, source_seed in zip(self.datasets, seeds):
             shard_rng = random.Random(int(source_seed))
-            samples = tarfile_samples(self.skips.track(self._shards(urls, shard_rng)), handler=self.skips.shard_error)
+            samples = tarfile_samples(
+                self.skips.track(self._shards(urls, shard_rng)), handler=self.skips.shard_error
+            )
             if self.shuffle_buffer > 1:
                 samples = wds.shuffle(self.shuffle_buffer, self.shuffle_buffer, rng=shard_rng)(samples)
             sources.append(iter(samples))
@@ -268,9 +289,17 @@ class EvalStream(_Stream):
         """A batch of no shape in `collate`'s layout: what a rank that has run out of batches
         yields while another rank still has one (`datamodule.EvalLoader`)."""
         points = self.config.num_points
-        blank = Example("", np.zeros((points, 3), np.float32), np.zeros((points, 3), np.float32),
-                        np.zeros((1, 3), np.float32), np.full(1, -1), np.zeros((points, 1), np.float32),
-                        np.zeros(1, np.float32), np.zeros(1, np.int64), 1.0)
+        blank = Example(
+            "",
+            np.zeros((points, 3), np.float32),
+            np.zeros((points, 3), np.float32),
+            np.zeros((1, 3), np.float32),
+            np.full(1, -1),
+            np.zeros((points, 1), np.float32),
+            np.zeros(1, np.float32),
+            np.zeros(1, np.int64),
+            1.0,
+        )
         return {name: value[:0] for name, value in collate([blank], self.config.max_joints).items()}
 
 

@@ -55,4 +55,4 @@ def read_with_assimp(path: Path, tolerance: float) -> RiggedMesh:
 def _failure(output: str) -> str | None:
     """Assimp's own reason, from its `ERROR: Failed to load file: ...` line."""
     errors = [line.strip() for line in output.splitlines() if line.startswith("ERROR:")]
-    return f"Assimp: {errors[-1][len('ERROR:'):].strip()}" if errors else None
+    return f"Assimp: {errors[-1][len('ERROR:') :].strip()}" if errors else None

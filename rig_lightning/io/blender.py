@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from .external import read_through_glb, run_tool
-from .mesh import RiggedMesh, RigFileError, settle_weight_sums
+from .mesh import RigFileError, RiggedMesh, settle_weight_sums
 
 NOTE = "rig_lightning note: "
 INSTALL = 'pip install "rig-lightning[blender]" (bpy, Blender 4.5 as a Python module)'

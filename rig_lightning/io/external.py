@@ -14,7 +14,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from .gltf import read_gltf
-from .mesh import RiggedMesh, RigFileError
+from .mesh import RigFileError, RiggedMesh
 
 TOOL_TIMEOUT = 600.0  # seconds per file; large FBX scenes import in well under a minute
 

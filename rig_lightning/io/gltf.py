@@ -27,7 +27,7 @@ import numpy as np
 import pygltflib
 from trimesh.transformations import quaternion_matrix
 
-from rig_lightning.io.mesh import RiggedMesh, RigFileError, check_mesh, settle_weight_sums
+from rig_lightning.io.mesh import RigFileError, RiggedMesh, check_mesh, settle_weight_sums
 from rig_lightning.rig import Rig, RigError
 
 _DTYPES = {5120: "<i1", 5121: "<u1", 5122: "<i2", 5123: "<u2", 5125: "<u4", 5126: "<f4"}

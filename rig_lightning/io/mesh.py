@@ -77,8 +77,10 @@ def _parse_triangle_obj(text: str) -> tuple[np.ndarray, np.ndarray] | None:
     """The common OBJ (triangles, positive ids, ASCII) read with regular expressions, a few
     times faster than line by line; None for any other file, which `_parse_obj_lines` reads
     (and whose errors it places on their line)."""
-    if not text.isascii() or any(c in text for c in "\x0b\x0c\x1c\x1d\x1e\x1f") or (
-        text.count("\r") != text.count("\r\n")
+    if (
+        not text.isascii()
+        or any(c in text for c in "\x0b\x0c\x1c\x1d\x1e\x1f")
+        or (text.count("\r") != text.count("\r\n"))
     ):
         return None  # whitespace or line breaks that str.split and splitlines see and [ \t] does not
     vertex_rows, face_rows = _V_LINE.findall(text), _TRIANGLE_LINE.findall(text)

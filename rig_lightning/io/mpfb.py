@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rig_lightning.io.mesh import RiggedMesh, RigFileError, check_mesh, settle_weight_sums
+from rig_lightning.io.mesh import RigFileError, RiggedMesh, check_mesh, settle_weight_sums
 from rig_lightning.io.skinned import skinned_rig
 
 BODY_GROUP = "body"
@@ -31,7 +31,7 @@ def read_mpfb(weights_path: str | Path, *, renormalize_tolerance: float = 0.0) -
     name = weights_path.name
     if not (name.startswith("weights.") and name.endswith(".json")):
         raise RigFileError(weights_path, None, "an MPFB weights file is named weights.<rig>.json")
-    rig_path = weights_path.with_name("rig." + name[len("weights."):])
+    rig_path = weights_path.with_name("rig." + name[len("weights.") :])
     obj_path = weights_path.parents[2] / "3dobjs" / "base.obj"
     vertices, groups, body_faces = _read_base_obj(obj_path)
     bones = _json(rig_path)

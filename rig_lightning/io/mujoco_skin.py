@@ -21,7 +21,7 @@ from pathlib import Path, PureWindowsPath
 
 import numpy as np
 
-from rig_lightning.io.mesh import RiggedMesh, RigFileError, check_mesh, settle_weight_sums
+from rig_lightning.io.mesh import RigFileError, RiggedMesh, check_mesh, settle_weight_sums
 from rig_lightning.io.skinned import BinaryReader, skinned_rig
 
 NAME_BYTES = 40

@@ -19,14 +19,13 @@ from __future__ import annotations
 
 import functools
 import re
-import struct
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from rig_lightning.io.mesh import RiggedMesh, RigFileError, check_mesh, settle_weight_sums
+from rig_lightning.io.mesh import RigFileError, RiggedMesh, check_mesh, settle_weight_sums
 from rig_lightning.io.skinned import BinaryReader, skinned_rig
 
 MAGIC = b"PSMD"
@@ -78,8 +77,13 @@ def _parse(path: Path):
     num_vertices = int(read.take("<u4")[0])
     num_uvs = int(read.take("<u4")[0]) if version >= 4 else 1
     vertex = np.dtype(
-        [("position", "<f4", 3), ("normal", "<f4", 3), ("uv", "<f4", (num_uvs, 2)),
-         ("bones", "u1", 4), ("weights", "<f4", 4)]
+        [
+            ("position", "<f4", 3),
+            ("normal", "<f4", 3),
+            ("uv", "<f4", (num_uvs, 2)),
+            ("bones", "u1", 4),
+            ("weights", "<f4", 4),
+        ]
     )
     rows = read.take(vertex, num_vertices)
     faces = read.take("<u2", 3 * int(read.take("<u4")[0])).reshape(-1, 3).astype(np.int32)

@@ -16,7 +16,7 @@ from pathlib import Path
 
 from . import assimp, blender
 from .gltf import read_gltf
-from .mesh import RiggedMesh, RigFileError
+from .mesh import RigFileError, RiggedMesh
 from .mujoco_skin import read_mujoco_skin
 from .pmd import read_pmd
 from .spm import read_spm
@@ -54,7 +54,9 @@ FORMATS: list[Format] = [
     Format("0ad-pmd", (".pmd",), lambda path, tolerance: read_pmd(path, renormalize_tolerance=tolerance)),
     Format("spm", (".spm",), lambda path, tolerance: read_spm(path, renormalize_tolerance=tolerance)),
     Format(
-        "mujoco-skin", (".skn",), lambda path, tolerance: read_mujoco_skin(path, renormalize_tolerance=tolerance)
+        "mujoco-skin",
+        (".skn",),
+        lambda path, tolerance: read_mujoco_skin(path, renormalize_tolerance=tolerance),
     ),
     Format("fbx", (".fbx",), blender.read_with_blender, "bpy", blender.INSTALL),
     Format("collada", (".dae",), blender.read_with_blender, "bpy", blender.INSTALL),

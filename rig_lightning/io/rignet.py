@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rig_lightning.io.mesh import RiggedMesh, RigFileError, read_obj, settle_weight_sums
+from rig_lightning.io.mesh import RigFileError, RiggedMesh, read_obj, settle_weight_sums
 from rig_lightning.rig import Rig, RigError, bfs_order, children_of
 
 
@@ -161,8 +161,7 @@ def _read_hierarchy(path, records, index, names, root, joint_lines) -> np.ndarra
         raise RigFileError(
             path,
             hier_line[joint],
-            f"cycle: following the parents of joint {names[joint]!r} never "
-            f"reaches the root {names[root]!r}",
+            f"cycle: following the parents of joint {names[joint]!r} never reaches the root {names[root]!r}",
         )
     return parents
 
@@ -228,8 +227,10 @@ def write_rig_info(path: str | Path, rig: Rig) -> None:
         values = rig.weights[vertices, joints].tolist()
         pairs = [f"{names[k]} {w:.9g}" for k, w in zip(joints.tolist(), values)]
         ends = np.cumsum(np.bincount(vertices, minlength=len(rig.weights))).tolist()
-        lines += [f"skin {vertex} {' '.join(pairs[start:end])}"
-                  for vertex, (start, end) in enumerate(zip([0, *ends], ends))]
+        lines += [
+            f"skin {vertex} {' '.join(pairs[start:end])}"
+            for vertex, (start, end) in enumerate(zip([0, *ends], ends))
+        ]
     children = children_of(rig.parents)
     lines += [f"hier {names[parent]} {names[child]}" for parent in order for child in children[parent]]
     Path(path).write_text("\n".join(lines) + "\n")

@@ -11,6 +11,7 @@ docs/data_format.md):
 
 The fields are written as raw bytes and read back without pickle.
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -175,17 +176,19 @@ class DatasetWriter:
         index = {
             "schema_version": SCHEMA_VERSION,
             "splits": {
-                split: {"num_samples": self.counts[split], "shards": self.written[split]}
-                for split in SPLITS
+                split: {"num_samples": self.counts[split], "shards": self.written[split]} for split in SPLITS
             },
         }
         listed = {name for names in self.written.values() for name in names}
-        stale = sorted(p.name for split in SPLITS for p in self.out_dir.glob(f"{split}-*.tar")
-                       if p.name not in listed)
+        stale = sorted(
+            p.name for split in SPLITS for p in self.out_dir.glob(f"{split}-*.tar") if p.name not in listed
+        )
         if stale:
-            warnings.warn(f"{self.out_dir}: {len(stale)} shard(s) from an earlier run are not in index.json "
-                          f"and will not be read ({', '.join(stale[:3])}{', ...' if len(stale) > 3 else ''})",
-                          stacklevel=2)
+            warnings.warn(
+                f"{self.out_dir}: {len(stale)} shard(s) from an earlier run are not in index.json "
+                f"and will not be read ({', '.join(stale[:3])}{', ...' if len(stale) > 3 else ''})",
+                stacklevel=2,
+            )
         (self.out_dir / "index.json").write_text(json.dumps(index, indent=2))
         return index
 

@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from rig_lightning.io.gltf import unique_names
-from rig_lightning.io.mesh import RiggedMesh, RigFileError, check_mesh, settle_weight_sums
+from rig_lightning.io.mesh import RigFileError, RiggedMesh, check_mesh, settle_weight_sums
 from rig_lightning.io.skinned import BinaryReader, drop_unskinned, skinned_rig
 
 VERSION = 1

@@ -24,8 +24,7 @@ NUM_RAYS = 14
 _SPHERE_DIRECTIONS = np.concatenate(
     [
         np.concatenate([np.eye(3), -np.eye(3)]),
-        np.stack(np.meshgrid([-1, 1], [-1, 1], [-1, 1], indexing="ij"), -1).reshape(-1, 3)
-        / np.sqrt(3.0),
+        np.stack(np.meshgrid([-1, 1], [-1, 1], [-1, 1], indexing="ij"), -1).reshape(-1, 3) / np.sqrt(3.0),
     ]
 )
 
@@ -87,9 +86,7 @@ def feature_size(vertices, faces, joints, parents) -> np.ndarray:
     mesh = trimesh.Trimesh(points_array(vertices), faces, process=False)
     origin_joint, directions = _rays(joints, parents)
     origins = joints[origin_joint]
-    locations, index_ray, _ = mesh.ray.intersects_location(
-        origins, directions, multiple_hits=False
-    )
+    locations, index_ray, _ = mesh.ray.intersects_location(origins, directions, multiple_hits=False)
     # (with no hit at all, trimesh returns locations of shape (0,))
     distance = np.linalg.norm(np.reshape(locations, (-1, 3)) - origins[index_ray], axis=1)
     hit_joint = origin_joint[index_ray]

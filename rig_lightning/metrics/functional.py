@@ -137,9 +137,11 @@ def joint_matching(pj, gj, tolerance) -> dict[str, float]:
     if len(tol) != len(gj):
         raise ValueError(f"{len(tol)} tolerances for {len(gj)} GT joints")
     if not np.isfinite(tol).all():  # NaN compares false: every joint would silently miss
-        raise ValueError("the GT joints' feature sizes (the match tolerances) are missing or not finite: "
-                         "the shards store none (meta.json `feature_size`); rig-data synth and convert "
-                         "measure them")
+        raise ValueError(
+            "the GT joints' feature sizes (the match tolerances) are missing or not finite: "
+            "the shards store none (meta.json `feature_size`); rig-data synth and convert "
+            "measure them"
+        )
     tp = 0
     if len(pj) and len(gj):
         dist = cdist(gj, pj)

@@ -27,14 +27,10 @@ class SkinningMetrics(ShapeAverage):
         super().__init__(**kwargs)
         self.rel_threshold = rel_threshold
 
-    def update(
-        self, pred_weights: Sequence[torch.Tensor], gt_weights: Sequence[torch.Tensor]
-    ) -> None:
+    def update(self, pred_weights: Sequence[torch.Tensor], gt_weights: Sequence[torch.Tensor]) -> None:
         """A batch of shapes: per shape ``[V, K]`` predicted and GT weights (same joint order)."""
         check_batch(pred_weights, gt_weights)
-        scores = (
-            F.skinning_scores(p, g, self.rel_threshold) for p, g in zip(pred_weights, gt_weights)
-        )
+        scores = (F.skinning_scores(p, g, self.rel_threshold) for p, g in zip(pred_weights, gt_weights))
         self._accumulate(
             {f"skin_{key}": value for key, value in s.items()}
             for s in scores

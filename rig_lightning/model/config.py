@@ -72,8 +72,7 @@ class RigAnythingConfig:
         if self.joint_head not in ("diffusion", "l2"):
             raise ValueError(f"joint_head must be 'diffusion' or 'l2', got {self.joint_head!r}")
         if self.diffusion_target not in ("eps", "v"):
-            raise ValueError("diffusion_target must be 'eps' or 'v', "
-                             f"got {self.diffusion_target!r}")
+            raise ValueError(f"diffusion_target must be 'eps' or 'v', got {self.diffusion_target!r}")
         if not 1 <= self.sampling_steps <= self.diffusion_steps:
             raise ValueError("need 1 <= sampling_steps <= diffusion_steps")
         if self.prefix_noise < 0:

@@ -76,8 +76,15 @@ class Schedule(nn.Module):
         """v = sqrt(alpha_bar_t) noise - sqrt(1 - alpha_bar_t) x0, the v-prediction target."""
         return self.sqrt_abar[t, None] * noise - self.sqrt_1m_abar[t, None] * x0
 
-    def sample(self, predict_fn, x: Tensor, temperature: float, clip: float,
-               generator: torch.Generator | None, target: str = "eps") -> Tensor:
+    def sample(
+        self,
+        predict_fn,
+        x: Tensor,
+        temperature: float,
+        clip: float,
+        generator: torch.Generator | None,
+        target: str = "eps",
+    ) -> Tensor:
         """Ancestral sampling on the respaced chain from start noise x (N, C).
 
         predict_fn(x, i) predicts the `target` ("eps" or "v") of x at respaced step i (timestep
@@ -116,8 +123,17 @@ class DiffusionJointHead(nn.Module):
     keeps it.
     """
 
-    def __init__(self, context_width: int, width: int, depth: int, joint_scale: float,
-                 num_steps: int, num_sampling: int, batch_mul: int, target: str = "eps"):
+    def __init__(
+        self,
+        context_width: int,
+        width: int,
+        depth: int,
+        joint_scale: float,
+        num_steps: int,
+        num_sampling: int,
+        batch_mul: int,
+        target: str = "eps",
+    ):
         super().__init__()  # target: "eps" or "v" (RigAnythingConfig checks it)
         self.width, self.depth, self.target = width, depth, target
         self.joint_scale, self.batch_mul = joint_scale, batch_mul
@@ -126,8 +142,7 @@ class DiffusionJointHead(nn.Module):
         self.cond_proj = nn.Linear(context_width, width)
         self.inp = nn.Linear(3, width)
         self.blocks = nn.ModuleList(
-            nn.Sequential(nn.Linear(width, width), nn.SiLU(), nn.Linear(width, width))
-            for _ in range(depth)
+            nn.Sequential(nn.Linear(width, width), nn.SiLU(), nn.Linear(width, width)) for _ in range(depth)
         )
         self.modulation = nn.Linear(width, (3 * depth + 2) * width)
         self.out = nn.Linear(width, 3)
@@ -175,8 +190,9 @@ class DiffusionJointHead(nn.Module):
         return F.mse_loss(predicted.float(), target.float())
 
     @torch.no_grad()
-    def sample(self, context: Tensor, temperature: float = 1.0,
-               generator: torch.Generator | None = None) -> Tensor:
+    def sample(
+        self, context: Tensor, temperature: float = 1.0, generator: torch.Generator | None = None
+    ) -> Tensor:
         """Draw one joint (N, 3), metric coordinates, per (N, d) context.
 
         Random numbers, in order: the start noise (N, 3), then one (N, 3) draw per step except
@@ -189,14 +205,12 @@ class DiffusionJointHead(nn.Module):
         # the modulations do not depend on x: compute those of all S steps in one matmul
         # instead of S matrix-vector products (the largest weight of the head)
         mods = self.modulations(cond[:, None] + time[None]).unbind(1)  # S x (N, (3 * depth + 2) * w)
-        x = torch.randn(context.shape[0], 3, generator=generator, device=context.device,
-                        dtype=context.dtype)
+        x = torch.randn(context.shape[0], 3, generator=generator, device=context.device, dtype=context.dtype)
 
         def predict(x, i):
             return self.denoise(x, mods[i])
 
-        x = s.sample(predict, x, temperature, clip=self.joint_scale,
-                     generator=generator, target=self.target)
+        x = s.sample(predict, x, temperature, clip=self.joint_scale, generator=generator, target=self.target)
         return x / self.joint_scale
 
 

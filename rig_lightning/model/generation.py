@@ -95,11 +95,20 @@ class _RecomputedContext:
 
 
 @torch.no_grad()
-def generate(model, points: Tensor, normals: Tensor | None, *, max_joints: int = 64,
-             min_joints: int = 0, temperature: float = 1.0, num_samples: int = 1,
-             generator: torch.Generator | None = None, use_kv_cache: bool = True,
-             return_all: bool = False, pointer_temperature: float | None = None,
-             ) -> list[Skeleton] | list[list[Skeleton]]:
+def generate(
+    model,
+    points: Tensor,
+    normals: Tensor | None,
+    *,
+    max_joints: int = 64,
+    min_joints: int = 0,
+    temperature: float = 1.0,
+    num_samples: int = 1,
+    generator: torch.Generator | None = None,
+    use_kv_cache: bool = True,
+    return_all: bool = False,
+    pointer_temperature: float | None = None,
+) -> list[Skeleton] | list[list[Skeleton]]:
     """Sample skeletons for (B, L, 3) points and normals (model input frame).
 
     Returns B skeletons; each has between max(min_joints, 1) and max_joints joints, root first,
@@ -112,16 +121,26 @@ def generate(model, points: Tensor, normals: Tensor | None, *, max_joints: int =
     """
     limit = model.config.max_joints
     if max_joints < 1 or not 0 <= min_joints <= max_joints or min_joints > limit:
-        raise ValueError(f"need 1 <= max_joints, 0 <= min_joints <= max_joints and min_joints <= "
-                         f"{limit} (the model's limit); got {min_joints}, {max_joints}")
+        raise ValueError(
+            f"need 1 <= max_joints, 0 <= min_joints <= max_joints and min_joints <= "
+            f"{limit} (the model's limit); got {min_joints}, {max_joints}"
+        )
     max_joints = min(max_joints, limit)
     shape_tokens = model.shape_tokenizer(points, normals)  # (B, L, d)
     context_cls = _CachedContext if use_kv_cache else _RecomputedContext
     ctx = context_cls(model, shape_tokens, num_samples, shape_tokens.shape[1] + max_joints)
     n = len(shape_tokens) * num_samples
     min_count = torch.full((n,), min_joints, dtype=torch.long, device=points.device)
-    skeletons = _autoregress(model, ctx, points.repeat_interleave(num_samples, dim=0), max_joints,
-                             min_count, temperature, pointer_temperature, generator)
+    skeletons = _autoregress(
+        model,
+        ctx,
+        points.repeat_interleave(num_samples, dim=0),
+        max_joints,
+        min_count,
+        temperature,
+        pointer_temperature,
+        generator,
+    )
     groups = [skeletons[b * num_samples : (b + 1) * num_samples] for b in range(n // num_samples)]
     if return_all:
         return groups
@@ -129,8 +148,7 @@ def generate(model, points: Tensor, normals: Tensor | None, *, max_joints: int =
 
 
 @torch.no_grad()
-def predict_parents(model, points: Tensor, normals: Tensor | None,
-                    joints: list[Tensor]) -> list[Tensor]:
+def predict_parents(model, points: Tensor, normals: Tensor | None, joints: list[Tensor]) -> list[Tensor]:
     """Parents predicted for given joints (connectivity with GT joints, RigNet's protocol).
 
     `joints` holds B (K_b, 3) tensors in BFS order (model input frame). The generation loop runs
@@ -151,9 +169,17 @@ def predict_parents(model, points: Tensor, normals: Tensor | None,
     return [s.parents for s in skeletons]
 
 
-def _autoregress(model, ctx, points: Tensor, max_joints: int, min_count: Tensor,
-                 temperature: float, pointer_temperature: float | None,
-                 generator: torch.Generator | None, given: Tensor | None = None) -> list[Skeleton]:
+def _autoregress(
+    model,
+    ctx,
+    points: Tensor,
+    max_joints: int,
+    min_count: Tensor,
+    temperature: float,
+    pointer_temperature: float | None,
+    generator: torch.Generator | None,
+    given: Tensor | None = None,
+) -> list[Skeleton]:
     """The generation loop for n = len(min_count) sequences; see the module docstring.
 
     points (n, L, 3): each sequence's input points (for the joint pointer). min_count (n,): the
@@ -176,7 +202,13 @@ def _autoregress(model, ctx, points: Tensor, max_joints: int, min_count: Tensor,
         if given is None:
             allow_end = (k > 0) & (k >= min_count)  # the root is never the end
             j, pointer_log_prob, ended = model.sample_joint(
-                z, ctx.shape, points, temperature, generator, pointer_temperature, allow_end,
+                z,
+                ctx.shape,
+                points,
+                temperature,
+                generator,
+                pointer_temperature,
+                allow_end,
             )  # (n, 3), (n,), (n,)
             if model.pointer is not None:
                 log_prob += torch.where(alive, pointer_log_prob, 0.0)
@@ -204,8 +236,9 @@ def _autoregress(model, ctx, points: Tensor, max_joints: int, min_count: Tensor,
             break
         parent_index = torch.where((parent < 0) | (parent == k), k, parent)  # root: itself
         parent_joint = torch.where((parent_index == k)[:, None], j, joints[rows, parent_index])
-        token = model.skeleton_tokenizer(j[:, None], index[None].expand(n, 1),
-                                         parent_joint[:, None], parent_index[:, None])
+        token = model.skeleton_tokenizer(
+            j[:, None], index[None].expand(n, 1), parent_joint[:, None], parent_index[:, None]
+        )
         z = ctx.step(token)  # (n, d): output at T_k, the key of joint k and Z_{k+1}
         keys[:, k] = z
 

@@ -52,16 +52,24 @@ class RigAnything(nn.Module):
     def __init__(self, config: RigAnythingConfig):
         super().__init__()
         self.config = c = config
-        self.shape_tokenizer = ShapeTokenizer(c.width, c.tokenizer_hidden, c.use_normals,
-                                              c.fourier_frequencies)
-        self.skeleton_tokenizer = SkeletonTokenizer(c.width, c.tokenizer_hidden, c.max_joints,
-                                                    c.fourier_frequencies)
+        self.shape_tokenizer = ShapeTokenizer(
+            c.width, c.tokenizer_hidden, c.use_normals, c.fourier_frequencies
+        )
+        self.skeleton_tokenizer = SkeletonTokenizer(
+            c.width, c.tokenizer_hidden, c.max_joints, c.fourier_frequencies
+        )
         self.bos = nn.Parameter(torch.zeros(c.width))
         self.transformer = Transformer(c.width, c.depth, c.heads, c.mlp_hidden)
         if c.joint_head == "diffusion":
             self.joint_head = DiffusionJointHead(
-                c.width, c.head_width, c.head_depth, c.joint_scale,
-                c.diffusion_steps, c.sampling_steps, c.diffusion_batch_mul, c.diffusion_target,
+                c.width,
+                c.head_width,
+                c.head_depth,
+                c.joint_scale,
+                c.diffusion_steps,
+                c.sampling_steps,
+                c.diffusion_batch_mul,
+                c.diffusion_target,
             )
         else:
             self.joint_head = L2JointHead(c.width, c.head_width, c.head_depth, c.joint_scale)
@@ -100,8 +108,9 @@ class RigAnything(nn.Module):
     # ----------------------------------------------------------------------------------------
     # pieces shared by training, generation and skinning
 
-    def encode(self, points: Tensor, normals: Tensor | None, joints: Tensor,
-               parents: Tensor) -> tuple[Tensor, Tensor]:
+    def encode(
+        self, points: Tensor, normals: Tensor | None, joints: Tensor, parents: Tensor
+    ) -> tuple[Tensor, Tensor]:
         """Teacher-forced pass: (B, L, 3) points/normals and (B, S, 3) joints with (B, S) parents
         -> shape features (B, L, d) and skeleton outputs (B, S + 1, d) (Z_0 .. Z_S)."""
         shape = self.shape_tokenizer(points, normals)  # (B, L, d)
@@ -116,10 +125,16 @@ class RigAnything(nn.Module):
         pos = tok.pos(index).expand_as(context)
         return self.fuse(torch.cat([context, tok.embed_joint(joints), pos], dim=-1))
 
-    def sample_joint(self, context: Tensor, shape: Tensor | None, points: Tensor,
-                     temperature: float, generator: torch.Generator | None,
-                     pointer_temperature: float | None = None,
-                     allow_end: Tensor | bool = True) -> tuple[Tensor, Tensor, Tensor]:
+    def sample_joint(
+        self,
+        context: Tensor,
+        shape: Tensor | None,
+        points: Tensor,
+        temperature: float,
+        generator: torch.Generator | None,
+        pointer_temperature: float | None = None,
+        allow_end: Tensor | bool = True,
+    ) -> tuple[Tensor, Tensor, Tensor]:
         """One joint (n, 3) per (n, d) context, given the (n, L, d) shape features and (n, L, 3)
         points of its sequence (the features may be None without a joint pointer); the (n,)
         log-probability of the pointer's choice under the model (its logits at temperature 1,
@@ -164,8 +179,15 @@ class RigAnything(nn.Module):
     # ----------------------------------------------------------------------------------------
     # training
 
-    def forward(self, points: Tensor, normals: Tensor | None, joints: Tensor, parents: Tensor,
-                num_joints: Tensor, skin_targets: Tensor) -> dict[str, Tensor]:
+    def forward(
+        self,
+        points: Tensor,
+        normals: Tensor | None,
+        joints: Tensor,
+        parents: Tensor,
+        num_joints: Tensor,
+        skin_targets: Tensor,
+    ) -> dict[str, Tensor]:
         """Teacher-forced losses for a batch (docs/contracts.md): points, normals (B, L, 3);
         joints (B, J, 3) zero padded; parents (B, J) (-1: root, padding); num_joints (B,);
         skin_targets (B, L, J) GT weights. Returns ``joint`` (eps- or v-MSE, or MSE for the l2 head), ``pointer``
@@ -196,8 +218,7 @@ class RigAnything(nn.Module):
             joint_loss = self.joint_head.loss(out[has_target], target[has_target])
             pointer_loss = None
         else:
-            joint_loss, pointer_loss = self._pointer_losses(out, shape, points, target, real,
-                                                            has_target)
+            joint_loss, pointer_loss = self._pointer_losses(out, shape, points, target, real, has_target)
 
         # connectivity: candidates i < k, plus "self" (column kmax) always
         logits = self.parent_logits(self.fuse_tokens(out, target, steps), keys)  # (B, kmax+1, kmax+1)
@@ -221,8 +242,9 @@ class RigAnything(nn.Module):
             losses["pointer"] = pointer_loss
         return {**losses, "loss": sum(losses.values())}
 
-    def _pointer_losses(self, out: Tensor, shape: Tensor, points: Tensor, target: Tensor,
-                        real: Tensor, has_target: Tensor) -> tuple[Tensor, Tensor]:
+    def _pointer_losses(
+        self, out: Tensor, shape: Tensor, points: Tensor, target: Tensor, real: Tensor, has_target: Tensor
+    ) -> tuple[Tensor, Tensor]:
         """The joint head's loss and the pointer's, for (B, S, d) contexts with (B, S, 3)
         targets, `real` (B, S) marking joints and `has_target` (B, S) joints and end steps.
 
@@ -242,33 +264,53 @@ class RigAnything(nn.Module):
     # ----------------------------------------------------------------------------------------
     # inference
 
-    def generate(self, points: Tensor, normals: Tensor | None, *, max_joints: int = 64,
-                 min_joints: int = 0, temperature: float = 1.0, num_samples: int = 1,
-                 generator: torch.Generator | None = None, use_kv_cache: bool = True,
-                 return_all: bool = False, pointer_temperature: float | None = None,
-                 ) -> list[Skeleton] | list[list[Skeleton]]:
+    def generate(
+        self,
+        points: Tensor,
+        normals: Tensor | None,
+        *,
+        max_joints: int = 64,
+        min_joints: int = 0,
+        temperature: float = 1.0,
+        num_samples: int = 1,
+        generator: torch.Generator | None = None,
+        use_kv_cache: bool = True,
+        return_all: bool = False,
+        pointer_temperature: float | None = None,
+    ) -> list[Skeleton] | list[list[Skeleton]]:
         """Sample one skeleton per shape from (B, L, 3) points and normals (model input frame).
 
         See `generation.generate` for the rules (stop, min/max joints, best of `num_samples`,
         the temperatures).
         """
         return generation.generate(
-            self, points, normals, max_joints=max_joints, min_joints=min_joints,
-            temperature=temperature, pointer_temperature=pointer_temperature,
-            num_samples=num_samples, generator=generator,
-            use_kv_cache=use_kv_cache, return_all=return_all,
+            self,
+            points,
+            normals,
+            max_joints=max_joints,
+            min_joints=min_joints,
+            temperature=temperature,
+            pointer_temperature=pointer_temperature,
+            num_samples=num_samples,
+            generator=generator,
+            use_kv_cache=use_kv_cache,
+            return_all=return_all,
         )
 
-    def predict_parents(self, points: Tensor, normals: Tensor | None,
-                        joints: list[Tensor]) -> list[Tensor]:
+    def predict_parents(self, points: Tensor, normals: Tensor | None, joints: list[Tensor]) -> list[Tensor]:
         """Parents (B tensors (K_b,), -1 for the root) for B given (K_b, 3) joint sets in BFS
         order: connectivity with GT joints. See `generation.predict_parents`."""
         return generation.predict_parents(self, points, normals, joints)
 
     @torch.no_grad()
-    def skin_weights(self, points: Tensor, normals: Tensor | None, skeletons: list[Skeleton],
-                 query: Tensor | list[Tensor] | None = None,
-                 query_normals: Tensor | list[Tensor] | None = None) -> list[Tensor]:
+    def skin_weights(
+        self,
+        points: Tensor,
+        normals: Tensor | None,
+        skeletons: list[Skeleton],
+        query: Tensor | list[Tensor] | None = None,
+        query_normals: Tensor | list[Tensor] | None = None,
+    ) -> list[Tensor]:
         """Skin weights of `query` points (default: the input points) over each skeleton's joints.
 
         points, normals: (B, L, 3); skeletons: B skeletons; query, query_normals: (B, Q, 3) or B
@@ -302,10 +344,13 @@ class RigAnything(nn.Module):
                 q_normals = nn.utils.rnn.pad_sequence(list(query_normals), batch_first=True)
                 q_normals = q_normals.to(points)
             q_tokens = self.shape_tokenizer(q_points, q_normals)  # (B, Q, d)
-            feats = torch.cat([
-                self.transformer.attend_prefix(q_tokens[:, i : i + _QUERY_CHUNK], caches)
-                for i in range(0, q_tokens.shape[1], _QUERY_CHUNK)
-            ], dim=1)  # (B, Q, d)
+            feats = torch.cat(
+                [
+                    self.transformer.attend_prefix(q_tokens[:, i : i + _QUERY_CHUNK], caches)
+                    for i in range(0, q_tokens.shape[1], _QUERY_CHUNK)
+                ],
+                dim=1,
+            )  # (B, Q, d)
         skeleton_tokens = self.skeleton_tokenizer.tokenize(joints, parents)  # (B, kmax, d)
         bos = self.bos.expand(batch, 1, -1).to(shape_tokens)
         keys = self.transformer.decode(torch.cat([bos, skeleton_tokens], dim=1), caches)[:, 1:]

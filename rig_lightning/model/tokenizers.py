@@ -22,8 +22,7 @@ class FourierFeatures(nn.Module):
     def __init__(self, num_frequencies: int):
         super().__init__()
         self.out_width = 3 + 6 * num_frequencies
-        self.register_buffer("frequencies", math.pi * 2.0 ** torch.arange(num_frequencies),
-                             persistent=False)
+        self.register_buffer("frequencies", math.pi * 2.0 ** torch.arange(num_frequencies), persistent=False)
 
     def forward(self, xyz: Tensor) -> Tensor:
         if not len(self.frequencies):
@@ -68,12 +67,18 @@ class SkeletonTokenizer(nn.Module):
         self.pos = nn.Embedding(max_joints + 1, width)
         self.mlp = mlp(4 * width, width, width)
 
-    def forward(self, joints: Tensor, index: Tensor, parent_joints: Tensor,
-                parent_index: Tensor) -> Tensor:
+    def forward(self, joints: Tensor, index: Tensor, parent_joints: Tensor, parent_index: Tensor) -> Tensor:
         """(B, S, 3) joints, (B, S) indices, their parents' (B, S, 3) joints and (B, S) indices
         -> (B, S, d) tokens."""
-        x = torch.cat([self.embed_joint(joints), self.pos(index),
-                       self.embed_joint(parent_joints), self.pos(parent_index)], dim=-1)
+        x = torch.cat(
+            [
+                self.embed_joint(joints),
+                self.pos(index),
+                self.embed_joint(parent_joints),
+                self.pos(parent_index),
+            ],
+            dim=-1,
+        )
         return self.mlp(x)
 
     def tokenize(self, joints: Tensor, parents: Tensor) -> Tensor:

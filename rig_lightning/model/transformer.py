@@ -81,9 +81,7 @@ class Attention(nn.Module):
         self.qkv = nn.Linear(width, 3 * width)
         self.proj = nn.Linear(width, width)
 
-    def forward(
-        self, x: Tensor, mask: Tensor | None, cache: KVCache | None, readonly: bool
-    ) -> Tensor:
+    def forward(self, x: Tensor, mask: Tensor | None, cache: KVCache | None, readonly: bool) -> Tensor:
         b, t, d = x.shape
         q, k, v = self.qkv(x).view(b, t, 3, self.heads, d // self.heads).permute(2, 0, 3, 1, 4)
         # q, k, v: (B, H, T, D)
@@ -102,9 +100,7 @@ class Block(nn.Module):
         self.ln1 = nn.LayerNorm(width)
         self.attn = Attention(width, heads)
         self.ln2 = nn.LayerNorm(width)
-        self.mlp = nn.Sequential(
-            nn.Linear(width, mlp_hidden), nn.GELU(), nn.Linear(mlp_hidden, width)
-        )
+        self.mlp = nn.Sequential(nn.Linear(width, mlp_hidden), nn.GELU(), nn.Linear(mlp_hidden, width))
 
     def forward(
         self,

@@ -1,4 +1,5 @@
 """benchmarks/harness.py: a preset with replaced fields names the network to time."""
+
 from __future__ import annotations
 
 import importlib.util
@@ -22,7 +23,9 @@ def test_a_bare_preset_name_is_the_preset():
 
 def test_replaced_fields_take_their_types_from_the_text():
     config = harness.network_config("small:width=256,joint_scale=4.0,joint_pointer=false,joint_head=l2")
-    assert config == replace(PRESETS["small"], width=256, joint_scale=4.0, joint_pointer=False, joint_head="l2")
+    assert config == replace(
+        PRESETS["small"], width=256, joint_scale=4.0, joint_pointer=False, joint_head="l2"
+    )
     assert isinstance(config.width, int) and isinstance(config.joint_scale, float)
 
 

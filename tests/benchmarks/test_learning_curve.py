@@ -1,4 +1,5 @@
 """benchmarks/learning_curve.py: a run's kept checkpoints, validated again, redraw its curve."""
+
 from __future__ import annotations
 
 import csv
@@ -29,8 +30,13 @@ def test_rescoring_the_kept_checkpoints_under_the_runs_settings_gives_its_rows(t
         assert second["minutes"] == first["minutes"] and second["samples"] == first["samples"]
         # generation is seeded; the teacher-forced losses draw diffusion noise from the global
         # generator, so they are not compared
-        for name in ("val/cd_j2j", "val/iou", "val/joint_count_error", "val/skin_points_avg_l1",
-                     "val/connectivity_accuracy"):
+        for name in (
+            "val/cd_j2j",
+            "val/iou",
+            "val/joint_count_error",
+            "val/skin_points_avg_l1",
+            "val/connectivity_accuracy",
+        ):
             assert second[name] == pytest.approx(first[name], rel=1e-5, abs=1e-6), name
 
 
@@ -75,9 +81,14 @@ def test_anneal_needs_the_steps_to_decay_over(tmp_path, tiny_fit_args):
 
 
 def test_the_trend_compares_the_means_of_the_last_rows_with_those_before():
-    rows = [{"val/cd_j2j": cd, "val/iou": iou} for cd, iou in ((0.9, 0.0), (0.08, 0.1), (0.06, 0.2), (0.05, 0.3), (0.03, 0.5))]
+    rows = [
+        {"val/cd_j2j": cd, "val/iou": iou}
+        for cd, iou in ((0.9, 0.0), (0.08, 0.1), (0.06, 0.2), (0.05, 0.3), (0.03, 0.5))
+    ]
     means = learning_curve.trend(rows, 2)
-    assert means["val/cd_j2j"] == pytest.approx((0.07, 0.04)) and means["val/iou"] == pytest.approx((0.15, 0.4))
+    assert means["val/cd_j2j"] == pytest.approx((0.07, 0.04)) and means["val/iou"] == pytest.approx(
+        (0.15, 0.4)
+    )
     with pytest.raises(ValueError, match="at least 6 rows"):
         learning_curve.trend(rows, 3)
 
@@ -86,8 +97,16 @@ def test_the_table_reads_curves_with_the_old_and_the_new_skin_column_names(tmp_p
     old, new = tmp_path / "old.csv", tmp_path / "new.csv"
     old.write_text("minutes,samples,step,val/cd_j2j,val/skin_avg_l1,val/skin_max_l1\n1.0,8,2,0.5,0.625,1.5\n")
     new.write_text("minutes,samples,step,val/cd_j2j,val/skin_points_avg_l1\n2.0,16,4,0.25,0.375\n")
-    assert learning_curve.read_curve(old) == [{"minutes": 1.0, "samples": 8.0, "step": 2.0, "val/cd_j2j": 0.5,
-                                               "val/skin_points_avg_l1": 0.625, "val/skin_points_max_l1": 1.5}]
+    assert learning_curve.read_curve(old) == [
+        {
+            "minutes": 1.0,
+            "samples": 8.0,
+            "step": 2.0,
+            "val/cd_j2j": 0.5,
+            "val/skin_points_avg_l1": 0.625,
+            "val/skin_points_max_l1": 1.5,
+        }
+    ]
     for curve, l1 in ((old, "0.625"), (new, "0.375")):
         learning_curve.table(curve, every_row=1)
         header, _, row = capsys.readouterr().out.splitlines()[:3]

@@ -1,4 +1,5 @@
 """benchmarks/rig_speed.py: the mesh it times is the creature it says, as `rig` reads it."""
+
 from __future__ import annotations
 
 import importlib.util

@@ -1,4 +1,5 @@
 """Fixtures of the data tests: a real shard dataset on disk, and a clean rank environment."""
+
 from __future__ import annotations
 
 import os

@@ -1,6 +1,7 @@
 """Small rigged assets (closed tubes with a few joints) and shard datasets built from them.
 
 A uniquely named module (not conftest) so that test files can import it unambiguously."""
+
 from __future__ import annotations
 
 from types import SimpleNamespace
@@ -51,8 +52,18 @@ def star_skeleton():
 
 def tree_skeleton():
     """Root, two children with two children each, one grandchild with a child (8 joints)."""
-    joints = np.array([[0, 0, 0], [-0.2, 0, 0], [0.2, 0, 0], [-0.4, 0.05, 0], [-0.3, -0.05, 0],
-                       [0.4, 0.05, 0], [0.3, -0.05, 0], [0.45, 0.05, 0.02]])
+    joints = np.array(
+        [
+            [0, 0, 0],
+            [-0.2, 0, 0],
+            [0.2, 0, 0],
+            [-0.4, 0.05, 0],
+            [-0.3, -0.05, 0],
+            [0.4, 0.05, 0],
+            [0.3, -0.05, 0],
+            [0.45, 0.05, 0.02],
+        ]
+    )
     return joints, np.array([-1, 0, 0, 1, 1, 2, 2, 5])
 
 
@@ -69,8 +80,15 @@ def make_asset(key: str, joints: np.ndarray, parents: np.ndarray, bend: float = 
     frame = Frame.of(vertices)
     vertices, joints = frame.to_unit(vertices), frame.to_unit(joints)
     rig = Rig(joints, parents, weights=distance_weights(vertices, joints))
-    return Asset(key, vertices, faces, rig, category="tube", source="test",
-                 feature_size=np.full(len(parents), 0.1 * frame.scale, np.float32))
+    return Asset(
+        key,
+        vertices,
+        faces,
+        rig,
+        category="tube",
+        source="test",
+        feature_size=np.full(len(parents), 0.1 * frame.scale, np.float32),
+    )
 
 
 def chain_asset(index: int) -> Asset:
@@ -79,7 +97,9 @@ def chain_asset(index: int) -> Asset:
     return make_asset(f"tube_{index:03d}", *chain_skeleton(2 + index % 5, bend), bend=bend)
 
 
-def write_dataset(directory, prefix: str = "", train: int = NUM_TRAIN, val: int = NUM_VAL, test: int = NUM_TEST):
+def write_dataset(
+    directory, prefix: str = "", train: int = NUM_TRAIN, val: int = NUM_VAL, test: int = NUM_TEST
+):
     """A dataset directory with index.json; returns {split: [keys]}."""
     keys = {"train": [], "val": [], "test": []}
     with DatasetWriter(directory, shard_size=SHARD_SIZE) as writer:

@@ -1,5 +1,6 @@
 """The training worker's asset cache, and persistent workers across epochs
 (rig_lightning/data/cache.py, streams.py, datamodule.py)."""
+
 import logging
 
 import numpy as np
@@ -14,11 +15,13 @@ from rig_lightning.io.shards import SampleError, decode_sample, encode_sample
 from .data_assets import NUM_TRAIN, assert_same_batches, broken_sample, chain_asset, fake_trainer
 from .test_streams import SMALL, batches
 
+
 def stream_passes(urls, cache_bytes: int, epochs=(0, 1, 2)) -> tuple[TrainStream, list[dict]]:
     """Every batch of one in-process TrainStream over `epochs`, posing every sample."""
     config = ExampleConfig(num_points=32, max_joints=8, sibling_order="random", pose_probability=1.0)
-    stream = TrainStream([urls], config, batch_size=4, seed=3, batches_per_epoch=10, shuffle_buffer=6,
-                         cache_bytes=cache_bytes)
+    stream = TrainStream(
+        [urls], config, batch_size=4, seed=3, batches_per_epoch=10, shuffle_buffer=6, cache_bytes=cache_bytes
+    )
     out = []
     for epoch in epochs:
         stream.set_epoch(epoch)
@@ -39,7 +42,9 @@ def test_a_cached_stream_gives_the_batches_of_an_uncached_one(dataset):
     # a kept asset is not changed by the examples made from it (posing, reordering)
     (url, key), (asset, _) = next(iter(cached.cache.entries.items()))
     fresh = decode_sample(next(s for s in tarfile_samples([{"url": url}]) if s["__key__"] == key))
-    assert np.array_equal(asset.vertices, fresh.vertices) and np.array_equal(asset.rig.joints, fresh.rig.joints)
+    assert np.array_equal(asset.vertices, fresh.vertices) and np.array_equal(
+        asset.rig.joints, fresh.rig.joints
+    )
     assert np.array_equal(asset.rig.weights, fresh.rig.weights)
 
 
@@ -54,7 +59,9 @@ def test_asset_bytes_counts_the_mesh_the_skin_and_the_face_tables():
     vertices, faces, joints = len(asset.vertices), len(asset.faces), asset.rig.num_joints
     # float32 vertices, int32 faces (shared with the surface), float32 skin and joints;
     # float64 cumulative areas and float32 face normals
-    expected = vertices * 3 * 4 + faces * 3 * 4 + vertices * joints * 4 + joints * 3 * 4 + faces * 8 + faces * 3 * 4
+    expected = (
+        vertices * 3 * 4 + faces * 3 * 4 + vertices * joints * 4 + joints * 3 * 4 + faces * 8 + faces * 3 * 4
+    )
     assert asset_bytes(asset, surface) == expected
 
 
@@ -110,8 +117,9 @@ def test_spawned_persistent_workers_see_the_new_epoch(dataset):
     config = ExampleConfig(num_points=16, max_joints=8, sibling_order="random", pose_probability=1.0)
 
     def stream():
-        return TrainStream([urls], config, batch_size=2, seed=4, batches_per_epoch=2, shuffle_buffer=4,
-                           cache_bytes=2**20)
+        return TrainStream(
+            [urls], config, batch_size=2, seed=4, batches_per_epoch=2, shuffle_buffer=4, cache_bytes=2**20
+        )
 
     loader = EpochLoader(stream(), num_workers=1, multiprocessing_context="spawn")
     spawned = [list(loader) for _ in range(2)]  # epochs 0 and 1 (no trainer: one per pass)

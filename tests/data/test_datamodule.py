@@ -1,4 +1,5 @@
 """RigDataModule under a real Lightning Trainer, and with spawned workers."""
+
 import os
 
 import lightning as L
@@ -7,7 +8,6 @@ from torch.utils.data import DataLoader
 
 from rig_lightning.data import RigDataModule, SkipReport
 from rig_lightning.data.examples import SPATIAL_AXIS
-
 from rig_lightning.io.shards import DatasetWriter
 
 from .data_assets import fake_trainer, make_asset, shard_of_keys, tree_skeleton
@@ -36,12 +36,28 @@ class KeyRecorder(L.LightningModule):
 
 def test_fit_streams_new_samples_each_epoch_and_reports_skips(dataset):
     directory, keys = dataset
-    module = RigDataModule(train=str(directory), val=str(directory), num_points=32, max_joints=8,
-                           batch_size=2, num_workers=1, batches_per_epoch=3, shuffle_buffer=4)
+    module = RigDataModule(
+        train=str(directory),
+        val=str(directory),
+        num_points=32,
+        max_joints=8,
+        batch_size=2,
+        num_workers=1,
+        batches_per_epoch=3,
+        shuffle_buffer=4,
+    )
     model = KeyRecorder()
-    trainer = L.Trainer(accelerator="cpu", devices=1, max_epochs=2, num_sanity_val_steps=0, logger=False,
-                        enable_checkpointing=False, enable_progress_bar=False, enable_model_summary=False,
-                        callbacks=[SkipReport()])
+    trainer = L.Trainer(
+        accelerator="cpu",
+        devices=1,
+        max_epochs=2,
+        num_sanity_val_steps=0,
+        logger=False,
+        enable_checkpointing=False,
+        enable_progress_bar=False,
+        enable_model_summary=False,
+        callbacks=[SkipReport()],
+    )
     trainer.fit(model, datamodule=module)
     assert [len(model.train_keys[epoch]) for epoch in (0, 1)] == [6, 6]
     assert model.train_keys[0] != model.train_keys[1]
@@ -62,13 +78,15 @@ def test_spawned_workers_split_by_the_rank_setup_published(dataset):
     module.trainer = fake_trainer(rank=1, world_size=2)
     module.setup("validate")
     # A spawned worker has no process group; only the environment tells it its rank.
-    loader = DataLoader(module.val_dataloader().dataset, batch_size=None, num_workers=2,
-                        multiprocessing_context="spawn")
+    loader = DataLoader(
+        module.val_dataloader().dataset, batch_size=None, num_workers=2, multiprocessing_context="spawn"
+    )
     keys = [key for batch in loader for key in batch["__key__"]]
     module.teardown("validate")
     owner = shard_of_keys(directory, "val")
-    assert sorted(keys) == sorted(key for key, shard in owner.items() if shard in ("val-000001.tar", "val-000003.tar"))
-
+    assert sorted(keys) == sorted(
+        key for key, shard in owner.items() if shard in ("val-000001.tar", "val-000003.tar")
+    )
 
 
 def test_a_spatial_sibling_order_holds_for_training_and_evaluation(tmp_path):
@@ -76,8 +94,15 @@ def test_a_spatial_sibling_order_holds_for_training_and_evaluation(tmp_path):
         for index in range(8):
             asset = make_asset(f"tree_{index}", *tree_skeleton(), bend=0.05 * index)
             writer.write(asset, "train" if index < 4 else "val")
-    kwargs = dict(train=str(tmp_path), val=str(tmp_path), num_points=16, max_joints=8,
-                  batch_size=2, num_workers=0, batches_per_epoch=2)
+    kwargs = dict(
+        train=str(tmp_path),
+        val=str(tmp_path),
+        num_points=16,
+        max_joints=8,
+        batch_size=2,
+        num_workers=0,
+        batches_per_epoch=2,
+    )
     spatial = RigDataModule(**kwargs, sibling_order="spatial")
     stored = RigDataModule(**kwargs)  # random for training, index order for evaluation
     for module in (spatial, stored):

@@ -4,6 +4,7 @@ same batch (rig_lightning/data/datamodule.py, rig_lightning/preemption.py).
 
 Started with torch.multiprocessing + init_process_group("gloo"), as tests/metrics/test_distributed.py.
 """
+
 import datetime
 import json
 import signal
@@ -55,8 +56,13 @@ def _pass(shard: str, stop_on_first_batch: bool) -> dict:
 
 def _worker(rank, port, folder):
     torch.set_num_threads(1)
-    dist.init_process_group("gloo", init_method=f"tcp://127.0.0.1:{port}", rank=rank,
-                            world_size=WORLD_SIZE, timeout=datetime.timedelta(seconds=60))
+    dist.init_process_group(
+        "gloo",
+        init_method=f"tcp://127.0.0.1:{port}",
+        rank=rank,
+        world_size=WORLD_SIZE,
+        timeout=datetime.timedelta(seconds=60),
+    )
     try:
         results = {case: _pass(f"{folder}/{case}.tar", case == "signal") for case in CASES}
     finally:
@@ -78,8 +84,9 @@ def test_every_rank_yields_the_same_batches_and_stops_together(tmp_path, monkeyp
         write_shard(tmp_path / f"{case}.tar", samples)
         keys[case] = sorted(sample["__key__"] for sample in samples)
     monkeypatch.syspath_prepend(str(Path(__file__).resolve().parents[__name__.count(".")]))
-    context = mp.start_processes(_worker, args=(_free_port(), str(tmp_path)), nprocs=WORLD_SIZE,
-                                 join=False, start_method="spawn")
+    context = mp.start_processes(
+        _worker, args=(_free_port(), str(tmp_path)), nprocs=WORLD_SIZE, join=False, start_method="spawn"
+    )
     deadline = time.monotonic() + TIMEOUT_S
     try:
         while not context.join(timeout=max(1.0, deadline - time.monotonic())):

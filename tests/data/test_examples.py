@@ -1,4 +1,5 @@
 """Asset -> example -> batch (rig_lightning/data/examples.py), with the rig helpers it uses."""
+
 import numpy as np
 import pytest
 import torch
@@ -14,7 +15,9 @@ from rig_lightning.data.examples import (
 
 from .data_assets import chain_asset, make_asset, star_skeleton, tree_skeleton
 
-TRAIN = ExampleConfig(num_points=256, max_joints=16, sibling_order="random", pose_probability=1.0, max_angle=45.0)
+TRAIN = ExampleConfig(
+    num_points=256, max_joints=16, sibling_order="random", pose_probability=1.0, max_angle=45.0
+)
 EVAL = ExampleConfig(num_points=256, max_joints=16)
 
 
@@ -58,8 +61,16 @@ def test_evaluation_uses_the_index_order_and_no_augmentation():
 @pytest.mark.parametrize("pose_probability", [0.0, 1.0])
 def test_spatial_order_sorts_siblings_along_the_axis_of_the_joints_seen(pose_probability):
     asset = make_asset("tree", *tree_skeleton())
-    configs = [ExampleConfig(num_points=64, max_joints=16, sibling_order=order, keep_mesh=True,
-                             pose_probability=pose_probability) for order in ("index", "spatial")]
+    configs = [
+        ExampleConfig(
+            num_points=64,
+            max_joints=16,
+            sibling_order=order,
+            keep_mesh=True,
+            pose_probability=pose_probability,
+        )
+        for order in ("index", "spatial")
+    ]
     for seed in range(10):
         # the same draws (the order draws none): the same example up to the joints' order
         index, spatial = (make_example(asset, c, np.random.default_rng(seed)) for c in configs)
@@ -127,10 +138,14 @@ def test_collate_pads_joints_and_follows_the_contract():
     examples = [make_example(chain_asset(i), EVAL, np.random.default_rng(i)) for i in (0, 4)]  # 2, 6 joints
     batch = collate(examples, max_joints=16)
     expected = {
-        "points": (torch.float32, (2, 256, 3)), "normals": (torch.float32, (2, 256, 3)),
-        "joints": (torch.float32, (2, 16, 3)), "parents": (torch.int64, (2, 16)),
-        "num_joints": (torch.int64, (2,)), "joint_mask": (torch.bool, (2, 16)),
-        "skin": (torch.float32, (2, 256, 16)), "feature_size": (torch.float32, (2, 16)),
+        "points": (torch.float32, (2, 256, 3)),
+        "normals": (torch.float32, (2, 256, 3)),
+        "joints": (torch.float32, (2, 16, 3)),
+        "parents": (torch.int64, (2, 16)),
+        "num_joints": (torch.int64, (2,)),
+        "joint_mask": (torch.bool, (2, 16)),
+        "skin": (torch.float32, (2, 256, 16)),
+        "feature_size": (torch.float32, (2, 16)),
     }
     for key, (dtype, shape) in expected.items():
         assert batch[key].dtype == dtype and tuple(batch[key].shape) == shape, key

@@ -1,4 +1,5 @@
 """Area-weighted surface sampling (rig_lightning/data/sampling.py)."""
+
 import numpy as np
 import pytest
 

@@ -1,4 +1,5 @@
 """Data specs -> shard URLs (rig_lightning/data/sources.py)."""
+
 import json
 
 import pytest
@@ -21,7 +22,9 @@ def test_directory_brace_pattern_glob_and_joined_urls(dataset):
 
 def test_remote_urls_and_pipe_commands_pass_unchecked():
     assert resolve_urls("pipe:cat /nowhere/train-{0..1}.tar", "train") == [
-        "pipe:cat /nowhere/train-0.tar", "pipe:cat /nowhere/train-1.tar"]
+        "pipe:cat /nowhere/train-0.tar",
+        "pipe:cat /nowhere/train-1.tar",
+    ]
     assert resolve_urls("https://example.org/train-0.tar", "train") == ["https://example.org/train-0.tar"]
 
 

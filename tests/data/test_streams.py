@@ -1,5 +1,6 @@
 """The shard streams through real DataLoader workers: splitting by rank and worker, seeding,
 mixing, and skipping broken input (rig_lightning/data/streams.py, datamodule.py)."""
+
 import logging
 from collections import Counter
 
@@ -10,13 +11,25 @@ import torch
 from rig_lightning.data import DataError, RigDataModule
 from rig_lightning.io.shards import encode_sample
 
-from .data_assets import NUM_VAL, assert_same_batches, broken_sample, chain_asset, chain_skeleton, fake_trainer
-from .data_assets import make_asset, shard_of_keys, write_dataset, write_shard
+from .data_assets import (
+    NUM_VAL,
+    assert_same_batches,
+    broken_sample,
+    chain_asset,
+    chain_skeleton,
+    fake_trainer,
+    make_asset,
+    shard_of_keys,
+    write_dataset,
+    write_shard,
+)
 
 SMALL = dict(num_points=64, max_joints=8, batch_size=2, num_workers=2, shuffle_buffer=4)
 
 
-def module_for_rank(rank: int, world_size: int, stage: str = "fit", epoch: int = 0, **kwargs) -> RigDataModule:
+def module_for_rank(
+    rank: int, world_size: int, stage: str = "fit", epoch: int = 0, **kwargs
+) -> RigDataModule:
     """A data module set up as rank `rank` of `world_size` would see it under a trainer."""
     module = RigDataModule(**{**SMALL, **kwargs})
     module.trainer = fake_trainer(rank, world_size, epoch)
@@ -86,7 +99,9 @@ def test_an_evaluation_sample_does_not_depend_on_ranks_or_workers(dataset):
     def points_by_key(world_size, num_workers):
         out = {}
         for rank in range(world_size):
-            module = module_for_rank(rank, world_size, "validate", val=str(directory), num_workers=num_workers)
+            module = module_for_rank(
+                rank, world_size, "validate", val=str(directory), num_workers=num_workers
+            )
             for batch in batches(module, module.val_dataloader()):
                 out.update(zip(batch["__key__"], batch["points"]))
         return out
@@ -122,8 +137,16 @@ def test_datasets_are_mixed_by_their_weights(tmp_path):
     specs = [str(tmp_path / "a"), str(tmp_path / "b")]
 
     def share_of_a(weights):
-        module = module_for_rank(0, 1, train=specs, train_weights=weights, batch_size=25, batches_per_epoch=8,
-                                 num_workers=0, num_points=16)
+        module = module_for_rank(
+            0,
+            1,
+            train=specs,
+            train_weights=weights,
+            batch_size=25,
+            batches_per_epoch=8,
+            num_workers=0,
+            num_points=16,
+        )
         keys = keys_of(batches(module, module.train_dataloader()))
         return np.mean([key.startswith("a_") for key in keys])
 
@@ -167,8 +190,9 @@ def test_training_on_broken_shards_keeps_going(broken_dataset):
         (broken_dataset / name).rename(broken_dataset / name.replace("val", "train"))
     spec = str(broken_dataset / "train-*.tar")
     for resampled, cache_mb in ((True, 0), (False, 0), (True, 64)):  # a cache keeps no broken sample
-        module = module_for_rank(0, 1, train=spec, resampled=resampled, batches_per_epoch=6, num_workers=2,
-                                 cache_mb=cache_mb)
+        module = module_for_rank(
+            0, 1, train=spec, resampled=resampled, batches_per_epoch=6, num_workers=2, cache_mb=cache_mb
+        )
         got = batches(module, module.train_dataloader())
         assert len(got) == 6
         counts = Counter({key.split("/")[1]: n for key, n in module.skipped.items()})
@@ -177,7 +201,9 @@ def test_training_on_broken_shards_keeps_going(broken_dataset):
 
 def test_nothing_readable_is_an_error_not_a_hang(tmp_path, caplog):
     (tmp_path / "train-000000.tar").write_bytes(b"junk")
-    module = module_for_rank(0, 1, train=str(tmp_path / "train-000000.tar"), num_workers=0, batches_per_epoch=1)
+    module = module_for_rank(
+        0, 1, train=str(tmp_path / "train-000000.tar"), num_workers=0, batches_per_epoch=1
+    )
     with caplog.at_level(logging.ERROR), pytest.raises(DataError, match="skips in a row"):
         next(iter(module.train_dataloader()))
 

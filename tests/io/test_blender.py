@@ -142,4 +142,3 @@ def test_bad_files_are_one_line_each_and_the_rest_converted(files, tmp_path, cap
     err = capsys.readouterr().err
     assert "Traceback" not in err
     assert sum(line.startswith(str(files["data"])) for line in err.splitlines()) == len(EXPECTED)
-

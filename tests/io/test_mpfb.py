@@ -28,8 +28,11 @@ RIG = {
     "spine": {"head": {"strategy": "CUBE", "cube_name": "joint-spine"}, "parent": "hips"},
     "neck": {"head": {"strategy": "VERTEX", "vertex_index": 3}, "parent": "spine"},
 }
-WEIGHTS = {"hips": [[0, 1.0], [1, 1.0], [6, 1.0]], "spine": [[2, 0.5], [3, 0.5]],
-           "neck": [[2, 0.5], [3, 0.5]]}
+WEIGHTS = {
+    "hips": [[0, 1.0], [1, 1.0], [6, 1.0]],
+    "spine": [[2, 0.5], [3, 0.5]],
+    "neck": [[2, 0.5], [3, 0.5]],
+}
 
 
 def data_folder(tmp_path, rig=RIG, weights=WEIGHTS):

@@ -1,4 +1,5 @@
 """Tests of the shard sample format and the split dataset writer."""
+
 import json
 
 import numpy as np
@@ -13,11 +14,23 @@ def make_asset(key="asset_0", seed=0):
     rng = np.random.default_rng(seed)
     weights = rng.random((30, 4)) * (rng.random((30, 4)) > 0.5)
     weights[:, 0] += 0.01  # no empty rows
-    rig = Rig(rng.normal(size=(4, 3)), [-1, 0, 1, 1], ["hip", "spine", "l_arm", "r_arm"],
-              weights / weights.sum(1, keepdims=True))
-    return Asset(key, rng.normal(size=(30, 3)), rng.integers(0, 30, (40, 3)), rig,
-                 category="humanoid", source="test", license="CC0",
-                 feature_size=np.array([0.1, 0.2, 0.05, 0.05]), extra={"original_scale": 2.0})
+    rig = Rig(
+        rng.normal(size=(4, 3)),
+        [-1, 0, 1, 1],
+        ["hip", "spine", "l_arm", "r_arm"],
+        weights / weights.sum(1, keepdims=True),
+    )
+    return Asset(
+        key,
+        rng.normal(size=(30, 3)),
+        rng.integers(0, 30, (40, 3)),
+        rig,
+        category="humanoid",
+        source="test",
+        license="CC0",
+        feature_size=np.array([0.1, 0.2, 0.05, 0.05]),
+        extra={"original_scale": 2.0},
+    )
 
 
 def test_encode_decode_round_trip():
@@ -80,4 +93,8 @@ def test_a_smaller_run_into_a_used_folder_lists_only_its_own_shards_and_warns(tm
     index = json.loads((tmp_path / "index.json").read_text())
     assert index["splits"]["train"] == {"num_samples": 3, "shards": ["train-000000.tar", "train-000001.tar"]}
     urls = [str(tmp_path / name) for name in index["splits"]["train"]["shards"]]
-    assert [decode_sample(s).key for s in wds.WebDataset(urls, shardshuffle=False)] == ["new0", "new1", "new2"]
+    assert [decode_sample(s).key for s in wds.WebDataset(urls, shardshuffle=False)] == [
+        "new0",
+        "new1",
+        "new2",
+    ]

@@ -93,8 +93,14 @@ class _ValidationModule(L.LightningModule):
 
 
 def test_lightning_logs_the_computed_dict():
-    trainer = L.Trainer(accelerator="cpu", devices=1, logger=False, enable_progress_bar=False,
-                        enable_model_summary=False, enable_checkpointing=False)
+    trainer = L.Trainer(
+        accelerator="cpu",
+        devices=1,
+        logger=False,
+        enable_progress_bar=False,
+        enable_model_summary=False,
+        enable_checkpointing=False,
+    )
     module = _ValidationModule()
     trainer.validate(module, dataloaders=[torch.zeros(3)], verbose=False)
     logged = trainer.callback_metrics

@@ -52,14 +52,22 @@ def _results(ranges):
         # predicted parents: odd joints re-hung from the root (still a tree)
         connectivity.update([torch.where(torch.arange(len(p)) % 2 == 1, 0, p) for p in gp], gj, gp)
         skinning.update(*_batches(weights, start, stop))
-    return {"skeleton": skeleton.compute(), "connectivity": connectivity.compute(),
-            "skinning": skinning.compute()}
+    return {
+        "skeleton": skeleton.compute(),
+        "connectivity": connectivity.compute(),
+        "skinning": skinning.compute(),
+    }
 
 
 def _worker(rank, port, out_dir):
     torch.set_num_threads(1)
-    dist.init_process_group("gloo", init_method=f"tcp://127.0.0.1:{port}", rank=rank,
-                            world_size=WORLD_SIZE, timeout=datetime.timedelta(seconds=60))
+    dist.init_process_group(
+        "gloo",
+        init_method=f"tcp://127.0.0.1:{port}",
+        rank=rank,
+        world_size=WORLD_SIZE,
+        timeout=datetime.timedelta(seconds=60),
+    )
     try:
         results = {case: _results(split[rank]) for case, split in SPLITS.items()}
     finally:
@@ -75,8 +83,9 @@ def _free_port():
 
 
 def _spawn(out_dir):
-    context = mp.start_processes(_worker, args=(_free_port(), str(out_dir)), nprocs=WORLD_SIZE,
-                                 join=False, start_method="spawn")
+    context = mp.start_processes(
+        _worker, args=(_free_port(), str(out_dir)), nprocs=WORLD_SIZE, join=False, start_method="spawn"
+    )
     deadline = time.monotonic() + TIMEOUT_S
     try:
         while not context.join(timeout=max(1.0, deadline - time.monotonic())):

@@ -52,7 +52,12 @@ def test_sample_skeleton_edge_cases():
 def test_identical_skeletons():
     scores = all_skeleton_scores(T_JOINTS, T_PARENTS)
     assert scores == {
-        "iou": 1, "precision": 1, "recall": 1, "cd_j2j": 0, "cd_j2b": 0, "cd_b2b": 0,
+        "iou": 1,
+        "precision": 1,
+        "recall": 1,
+        "cd_j2j": 0,
+        "cd_j2b": 0,
+        "cd_b2b": 0,
         "edit_distance": 0,
     }
     assert F.connectivity_accuracy(T_PARENTS, T_PARENTS) == 1
@@ -170,12 +175,14 @@ def test_connectivity_accuracy():
 
 
 def test_skinning_scores_by_hand():
-    pred = np.array([
-        [0.70, 0.20, 0.10],  # sparsified to [1, 0, 0]
-        [0.45, 0.45, 0.10],  # -> [0.5, 0.5, 0]
-        [0.10, 0.20, 0.70],  # -> [0, 0, 1]
-        [1.00, 0.00, 0.00],  # GT row sums to 0.8: not scored
-    ])
+    pred = np.array(
+        [
+            [0.70, 0.20, 0.10],  # sparsified to [1, 0, 0]
+            [0.45, 0.45, 0.10],  # -> [0.5, 0.5, 0]
+            [0.10, 0.20, 0.70],  # -> [0, 0, 1]
+            [1.00, 0.00, 0.00],  # GT row sums to 0.8: not scored
+        ]
+    )
     gt = np.array([[0.9, 0.1, 0.0], [0.0, 1.0, 0.0], [0.2, 0.3, 0.5], [0.5, 0.3, 0.0]])
     # pred > 0: 1 + 2 + 1 = 4, gt > 0: 2 + 1 + 3 = 6, both: 1 + 1 + 1 = 3; L1: 0.2, 1.0, 1.0
     scores = F.skinning_scores(torch.tensor(pred), torch.tensor(gt))

@@ -24,16 +24,30 @@ def random_batch(num_points: int, max_joints: int, counts: list[int], seed: int 
     own = torch.arange(max_joints)[None, None] < num_joints[:, None, None]
     logits = torch.randn(batch_size, num_points, max_joints, generator=g)
     skin = logits.masked_fill(~own, float("-inf")).softmax(-1)
-    return dict(points=points, normals=normals, joints=joints, parents=parents,
-                num_joints=num_joints, skin_targets=skin)
+    return dict(
+        points=points,
+        normals=normals,
+        joints=joints,
+        parents=parents,
+        num_joints=num_joints,
+        skin_targets=skin,
+    )
 
 
 def stick_rig(num_points: int, seed: int = 0) -> dict:
     """A 6-joint creature (root, spine, leg, head, two arms) in BFS order, with surface points
     on tubes of radius 0.04 around its bones, radial normals and linear skin weights."""
     g = torch.Generator().manual_seed(seed)
-    joints = torch.tensor([[0.0, -0.1, 0.0], [0.0, 0.15, 0.0], [0.0, -0.4, 0.0],
-                           [0.0, 0.35, 0.0], [-0.3, 0.15, 0.0], [0.3, 0.15, 0.05]])
+    joints = torch.tensor(
+        [
+            [0.0, -0.1, 0.0],
+            [0.0, 0.15, 0.0],
+            [0.0, -0.4, 0.0],
+            [0.0, 0.35, 0.0],
+            [-0.3, 0.15, 0.0],
+            [0.3, 0.15, 0.05],
+        ]
+    )
     parents = torch.tensor([-1, 0, 0, 1, 1, 1])
     bone = torch.randint(1, len(joints), (num_points,), generator=g)  # child joint of the bone
     head, tail = joints[parents[bone]], joints[bone]

@@ -90,8 +90,7 @@ def test_velocity_target_and_its_sampler_agree_with_eps():
 
     start = torch.randn(2000, 3, generator=torch.Generator().manual_seed(0))
     from_eps = s.sample(eps, start, 1.0, clip=10.0, generator=torch.Generator().manual_seed(1))
-    from_v = s.sample(velocity, start, 1.0, clip=10.0, generator=torch.Generator().manual_seed(1),
-                      target="v")
+    from_v = s.sample(velocity, start, 1.0, clip=10.0, generator=torch.Generator().manual_seed(1), target="v")
     torch.testing.assert_close(from_v, from_eps, atol=1e-3, rtol=0)
 
 

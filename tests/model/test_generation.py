@@ -32,8 +32,9 @@ def test_cached_generation_equals_recomputation(tiny, num_samples):
     model = randomize_head(tiny)
     batch = random_batch(48, 4, [1] * 4, seed=2)
     cached = generate(model, batch, max_joints=12, num_samples=num_samples, return_all=True)
-    fresh = generate(model, batch, max_joints=12, num_samples=num_samples, return_all=True,
-                     use_kv_cache=False)
+    fresh = generate(
+        model, batch, max_joints=12, num_samples=num_samples, return_all=True, use_kv_cache=False
+    )
     lengths = set()
     for group_a, group_b in zip(cached, fresh):
         for a, b in zip(group_a, group_b):
@@ -80,16 +81,24 @@ def test_best_of_samples_is_the_highest_score(tiny):
             assert_valid(skeleton, 1, 8)
 
 
-@pytest.mark.parametrize("overrides", [{"joint_head": "l2"}, {"diffusion_target": "v"},
-                                       {"joint_pointer": True}])
+@pytest.mark.parametrize(
+    "overrides", [{"joint_head": "l2"}, {"diffusion_target": "v"}, {"joint_pointer": True}]
+)
 def test_variants_without_normals_generate_alike_with_and_without_cache(overrides):
     torch.manual_seed(0)
     model = RigAnything.from_preset("tiny", use_normals=False, **overrides).eval()
     batch = random_batch(32, 4, [1] * 2, seed=6)
-    a = model.generate(batch["points"], None, max_joints=6, min_joints=6,
-                       generator=torch.Generator().manual_seed(0))
-    b = model.generate(batch["points"], None, max_joints=6, min_joints=6, use_kv_cache=False,
-                       generator=torch.Generator().manual_seed(0))
+    a = model.generate(
+        batch["points"], None, max_joints=6, min_joints=6, generator=torch.Generator().manual_seed(0)
+    )
+    b = model.generate(
+        batch["points"],
+        None,
+        max_joints=6,
+        min_joints=6,
+        use_kv_cache=False,
+        generator=torch.Generator().manual_seed(0),
+    )
     for x, y in zip(a, b):
         assert_valid(x, 6, 6)
         assert torch.equal(x.parents, y.parents)
@@ -99,8 +108,11 @@ def test_variants_without_normals_generate_alike_with_and_without_cache(override
 def test_joint_limits_are_checked(tiny):
     batch = random_batch(16, 4, [1], seed=7)
     limit = tiny.config.max_joints
-    for bad in [dict(max_joints=0), dict(max_joints=4, min_joints=5),
-                dict(max_joints=limit + 1, min_joints=limit + 1)]:
+    for bad in [
+        dict(max_joints=0),
+        dict(max_joints=4, min_joints=5),
+        dict(max_joints=limit + 1, min_joints=limit + 1),
+    ]:
         with pytest.raises(ValueError):
             generate(tiny, batch, **bad)
     # a max_joints above the model's limit is capped
@@ -114,8 +126,7 @@ def test_parents_for_given_joints_repeat_the_generation_choices(tiny):
     model = randomize_head(tiny)
     batch = random_batch(48, 4, [1] * 4, seed=2)
     generated = generate(model, batch, max_joints=12)
-    parents = model.predict_parents(batch["points"], batch["normals"],
-                                    [s.joints for s in generated])
+    parents = model.predict_parents(batch["points"], batch["normals"], [s.joints for s in generated])
     assert len({len(s.joints) for s in generated}) > 1  # uneven lengths in one batch
     for skeleton, predicted in zip(generated, parents):
         assert torch.equal(predicted, skeleton.parents)
@@ -128,7 +139,9 @@ def test_parents_for_given_joints_form_a_tree_of_exactly_those_joints(tiny):
     for joints, parents in zip(given, model.predict_parents(batch["points"], batch["normals"], given)):
         assert_valid(Skeleton(joints, parents), len(joints), len(joints))
     with pytest.raises(ValueError, match="limit"):
-        model.predict_parents(batch["points"][:1], batch["normals"][:1], [torch.zeros(tiny.config.max_joints + 1, 3)])
+        model.predict_parents(
+            batch["points"][:1], batch["normals"][:1], [torch.zeros(tiny.config.max_joints + 1, 3)]
+        )
 
 
 def test_score_is_the_mean_of_the_pointer_and_connectivity_log_probabilities():
@@ -146,7 +159,8 @@ def test_score_is_the_mean_of_the_pointer_and_connectivity_log_probabilities():
     for skeleton in generate(model, batch, max_joints=max_joints, pointer_temperature=0.0):
         assert len(skeleton.joints) == max_joints
         pointer = -torch.log(torch.tensor(num_points + 0.0)) - (max_joints - 1) * torch.log(
-            torch.tensor(num_points + 1.0))
+            torch.tensor(num_points + 1.0)
+        )
         parents = sum(-torch.log(torch.tensor(k + 1.0)) for k in range(1, max_joints))
         expected = (pointer + parents) / (max_joints + max_joints - 1)
         assert skeleton.score == pytest.approx(float(expected), abs=1e-5)
@@ -164,7 +178,7 @@ def test_the_pointer_end_stops_the_skeleton_but_never_at_the_root_nor_before_min
         model.pointer.query.weight.zero_()
         model.pointer.query.bias.fill_(1.0)  # every context asks the same query
         model.pointer.key.weight.zero_()  # every point scores 0
-        model.pointer.end_key.fill_(1e3 / width ** 0.5)  # the end scores 1e3
+        model.pointer.end_key.fill_(1e3 / width**0.5)  # the end scores 1e3
         model.connect.out.weight.zero_()
         model.connect.out.bias.zero_()
     batch = random_batch(32, 8, [1] * 3, seed=6)

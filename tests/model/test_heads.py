@@ -55,8 +55,7 @@ def test_sampled_joint_is_the_chosen_point_plus_the_head_offset_or_the_end():
     context = torch.zeros(3, width)
     context[:2, 0] = 1
     context[2, 1] = 1  # sequence 2 ends
-    joint, log_prob, ended = model.sample_joint(context, shape, points, 1.0,
-                                               torch.Generator().manual_seed(5))
+    joint, log_prob, ended = model.sample_joint(context, shape, points, 1.0, torch.Generator().manual_seed(5))
 
     generator = torch.Generator().manual_seed(5)  # the same draws: the choices, then the head's
     torch.multinomial(torch.ones(3, 5), 1, generator=generator)
@@ -78,7 +77,8 @@ def test_sampled_joint_is_the_chosen_point_plus_the_head_offset_or_the_end():
     torch.testing.assert_close(greedy[2], torch.tensor(END_JOINT))
     # the pointer's own temperature: 0 takes the choice without a draw, and the head's noise
     # keeps temperature 1, so the head's draws come first from the generator
-    greedy_choice, _, _ = model.sample_joint(context, shape, points, 1.0, torch.Generator().manual_seed(5),
-                                          pointer_temperature=0.0)
+    greedy_choice, _, _ = model.sample_joint(
+        context, shape, points, 1.0, torch.Generator().manual_seed(5), pointer_temperature=0.0
+    )
     offset = model.joint_head.sample(conditioned, 1.0, torch.Generator().manual_seed(5))
     torch.testing.assert_close(greedy_choice[:2], points[[0, 1], [2, 3]] + offset[:2])

@@ -53,10 +53,19 @@ def test_config_round_trips_through_json_and_rebuilds_the_network(tiny):
     assert all(torch.equal(a[k], b[k]) for k in a)
 
 
-@pytest.mark.parametrize("overrides", [{}, {"joint_head": "l2"}, {"use_normals": False},
-                                       {"fourier_frequencies": 0}, {"fourier_frequencies": 3},
-                                       {"diffusion_target": "v"}, {"joint_pointer": True},
-                                       {"joint_pointer": True, "joint_head": "l2"}])
+@pytest.mark.parametrize(
+    "overrides",
+    [
+        {},
+        {"joint_head": "l2"},
+        {"use_normals": False},
+        {"fourier_frequencies": 0},
+        {"fourier_frequencies": 3},
+        {"diffusion_target": "v"},
+        {"joint_pointer": True},
+        {"joint_pointer": True, "joint_head": "l2"},
+    ],
+)
 def test_forward_gives_the_losses_and_trains_every_parameter(overrides):
     torch.manual_seed(0)
     model = RigAnything.from_preset("tiny", **overrides)
@@ -99,8 +108,9 @@ def test_connectivity_loss_is_the_bce_of_the_paper():
     batch = random_batch(16, 4, [2], seed=3)
     losses = model(**batch)
     with torch.no_grad():
-        _, out = model.encode(batch["points"], batch["normals"], batch["joints"][:, :2],
-                              batch["parents"][:, :2])
+        _, out = model.encode(
+            batch["points"], batch["normals"], batch["joints"][:, :2], batch["parents"][:, :2]
+        )
         target = torch.cat([batch["joints"][:, :2], torch.tensor([[END_JOINT]])], 1)
         fused = model.fuse_tokens(out, target, torch.arange(3))
         logits = model.parent_logits(fused, out[:, 1:])[0]  # (3 steps, 3 candidates)
@@ -129,8 +139,9 @@ def test_end_step_joint_target_lies_outside_every_shape():
     torch.manual_seed(0)
     model = RigAnything.from_preset("tiny", joint_head="l2")
     batch = random_batch(32, 6, [3], seed=2)
-    _, contexts = model.encode(batch["points"], batch["normals"], batch["joints"][:, :3],
-                               batch["parents"][:, :3])  # (1, 4, d): 3 joints + the end step
+    _, contexts = model.encode(
+        batch["points"], batch["normals"], batch["joints"][:, :3], batch["parents"][:, :3]
+    )  # (1, 4, d): 3 joints + the end step
     target = torch.cat([batch["joints"][0, :3], torch.tensor([END_JOINT])])
     head = model.joint_head
     expected = F.mse_loss(head.mlp(contexts[0]), target * head.joint_scale)

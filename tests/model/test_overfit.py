@@ -22,13 +22,17 @@ def test_tiny_model_reproduces_an_overfitted_rig(joint_pointer):
     parents[:, :k] = rig["parents"]
     skin = torch.zeros(batch_size, len(rig["points"]), max_joints)
     skin[:, :, :k] = rig["skin"]
-    batch = dict(points=rig["points"].expand(batch_size, -1, -1),
-                 normals=rig["normals"].expand(batch_size, -1, -1), joints=joints,
-                 parents=parents, num_joints=torch.full((batch_size,), k), skin_targets=skin)
+    batch = dict(
+        points=rig["points"].expand(batch_size, -1, -1),
+        normals=rig["normals"].expand(batch_size, -1, -1),
+        joints=joints,
+        parents=parents,
+        num_joints=torch.full((batch_size,), k),
+        skin_targets=skin,
+    )
 
     optimizer = torch.optim.AdamW(model.parameters(), lr=3e-3, weight_decay=0.0)
-    schedule = torch.optim.lr_scheduler.OneCycleLR(optimizer, max_lr=3e-3, total_steps=steps,
-                                                   pct_start=0.1)
+    schedule = torch.optim.lr_scheduler.OneCycleLR(optimizer, max_lr=3e-3, total_steps=steps, pct_start=0.1)
     for _ in range(steps):
         loss = model(**batch)["loss"]
         optimizer.zero_grad()

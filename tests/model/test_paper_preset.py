@@ -22,8 +22,13 @@ def test_paper_preset_shapes():
         losses = model(**batch)
     assert all(torch.isfinite(v) for v in losses.values())
     model.eval()
-    (skeleton,) = model.generate(batch["points"], batch["normals"], max_joints=3, min_joints=3,
-                                 generator=torch.Generator().manual_seed(0))
+    (skeleton,) = model.generate(
+        batch["points"],
+        batch["normals"],
+        max_joints=3,
+        min_joints=3,
+        generator=torch.Generator().manual_seed(0),
+    )
     assert skeleton.joints.shape == (3, 3) and skeleton.parents.tolist()[0] == -1
     (weights,) = model.skin_weights(batch["points"], batch["normals"], [skeleton])
     assert weights.shape == (1024, 3)

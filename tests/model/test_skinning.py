@@ -11,8 +11,10 @@ from .model_helpers import random_batch
 
 
 def skeletons_of(batch) -> list[Skeleton]:
-    return [Skeleton(batch["joints"][b, :k], batch["parents"][b, :k])
-            for b, k in enumerate(batch["num_joints"].tolist())]
+    return [
+        Skeleton(batch["joints"][b, :k], batch["parents"][b, :k])
+        for b, k in enumerate(batch["num_joints"].tolist())
+    ]
 
 
 def test_rows_are_distributions_for_arbitrary_queries(tiny):
@@ -41,8 +43,9 @@ def test_skinning_matches_the_training_pass_and_ignores_batch_padding(tiny):
     batch = random_batch(24, 8, [6, 2], seed=3)
     weights = tiny.skin_weights(batch["points"], batch["normals"], skeletons_of(batch))
     with torch.no_grad():
-        shape, out = tiny.encode(batch["points"], batch["normals"], batch["joints"][:, :6],
-                                 batch["parents"][:, :6])
+        shape, out = tiny.encode(
+            batch["points"], batch["normals"], batch["joints"][:, :6], batch["parents"][:, :6]
+        )
         logits = tiny.skin(shape, out[:, 1:])  # (B, L, 6)
     torch.testing.assert_close(weights[0], logits[0].softmax(-1), atol=1e-5, rtol=0)
     torch.testing.assert_close(weights[1], logits[1, :, :2].softmax(-1), atol=1e-5, rtol=0)

@@ -18,13 +18,16 @@ def make_transformer() -> Transformer:
 
 def test_hybrid_mask_layout():
     m = hybrid_mask(3, 2)
-    expected = torch.tensor([
-        [1, 1, 1, 0, 0],
-        [1, 1, 1, 0, 0],
-        [1, 1, 1, 0, 0],
-        [1, 1, 1, 1, 0],
-        [1, 1, 1, 1, 1],
-    ], dtype=torch.bool)
+    expected = torch.tensor(
+        [
+            [1, 1, 1, 0, 0],
+            [1, 1, 1, 0, 0],
+            [1, 1, 1, 0, 0],
+            [1, 1, 1, 1, 0],
+            [1, 1, 1, 1, 1],
+        ],
+        dtype=torch.bool,
+    )
     assert torch.equal(m, expected)
     assert torch.equal(decode_mask(3, 2), expected[3:])
 

@@ -1,4 +1,5 @@
 """Tiny rigged shapes for the report's tests: bars along x with two bones, written as shards."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -28,12 +29,22 @@ def bar_asset(key: str, category: str, package: str | None = None) -> Asset:
     vertices, faces = np.asarray(box.vertices, np.float32), np.asarray(box.faces, np.int32)
     weights = by_nearest_bone_by_hand(vertices[:, 0])
     extra = {} if package is None else {"package": package}
-    return Asset(key, vertices, faces, Rig(BAR_JOINTS, BAR_PARENTS, weights=weights), category=category,
-                 source=f"{package or 'hand'}/{key}.obj", license="CC0-1.0",
-                 feature_size=feature_size(vertices, faces, BAR_JOINTS, BAR_PARENTS), extra=extra)
+    return Asset(
+        key,
+        vertices,
+        faces,
+        Rig(BAR_JOINTS, BAR_PARENTS, weights=weights),
+        category=category,
+        source=f"{package or 'hand'}/{key}.obj",
+        license="CC0-1.0",
+        feature_size=feature_size(vertices, faces, BAR_JOINTS, BAR_PARENTS),
+        extra=extra,
+    )
 
 
-def write_bars(folder: Path, categories: dict[str, int], split: str = "test", package: str | None = None) -> Path:
+def write_bars(
+    folder: Path, categories: dict[str, int], split: str = "test", package: str | None = None
+) -> Path:
     """A dataset folder with `count` bars of each category, all in `split`."""
     with DatasetWriter(folder, shard_size=64) as writer:
         for category, count in categories.items():

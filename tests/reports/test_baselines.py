@@ -1,5 +1,6 @@
 """reports/baselines.py, bone_heat.py and categories.py: the baselines and the pooled rows, on
 hand-checkable cases."""
+
 from __future__ import annotations
 
 import sys
@@ -73,8 +74,16 @@ def test_weld_merges_coincident_vertices_and_drops_the_faces_that_collapse():
 
 
 def test_pooled_rows_weight_each_category_by_the_shapes_each_metric_averages():
-    rows = [{"iou": 0.5, "connectivity_accuracy": 1.0, "skin_avg_l1": 0.2, "num_shapes": 2.0, "num_invalid": 0.0},
-            {"iou": 1.0, "connectivity_accuracy": 0.0, "skin_avg_l1": None, "num_shapes": 3.0, "num_invalid": 2.0}]
+    rows = [
+        {"iou": 0.5, "connectivity_accuracy": 1.0, "skin_avg_l1": 0.2, "num_shapes": 2.0, "num_invalid": 0.0},
+        {
+            "iou": 1.0,
+            "connectivity_accuracy": 0.0,
+            "skin_avg_l1": None,
+            "num_shapes": 3.0,
+            "num_invalid": 2.0,
+        },
+    ]
     all_shapes = categories.pooled(rows, skin_shapes=[2, 0])
     assert all_shapes["iou"] == pytest.approx((0.5 * 2 + 1.0 * 1) / 3)  # valid shapes only: 2 and 1
     assert all_shapes["connectivity_accuracy"] == pytest.approx(2 / 5)
@@ -106,8 +115,12 @@ def test_bone_heat_weights_the_bar_by_its_bones_and_goes_on_past_a_broken_skelet
     python = sys.executable if _has_bpy() else pytest.skip("needs bpy (the [blender] extra)")
     broken = np.array([-1, 0, 5])  # a parent that is no joint
     failed, (weights, unweighted) = bone_heat.bone_heat_weights(
-        [(asset.vertices, asset.faces, BAR_JOINTS, broken), (asset.vertices, asset.faces, BAR_JOINTS, BAR_PARENTS)],
-        python)
+        [
+            (asset.vertices, asset.faces, BAR_JOINTS, broken),
+            (asset.vertices, asset.faces, BAR_JOINTS, BAR_PARENTS),
+        ],
+        python,
+    )
     assert isinstance(failed, str) and failed.startswith("bone heat:")
     assert weights.shape == (len(asset.vertices), 3) and unweighted == 0
     np.testing.assert_allclose(weights.sum(1), 1, atol=1e-5)

@@ -1,5 +1,6 @@
 """reports/results.py: the report by category, end to end on a few hand-made shapes with a tiny
 model, and the numbers it writes traced back to their inputs."""
+
 from __future__ import annotations
 
 import json
@@ -24,8 +25,8 @@ def report(tmp_path_factory):
     with a tiny network of random weights that stops by 8 joints (5 sampling steps)."""
     import torch
 
-    from rig_lightning.model_files import save_model
     from rig_lightning.model import RigAnything
+    from rig_lightning.model_files import save_model
 
     folder = tmp_path_factory.mktemp("report")
     torch.manual_seed(0)
@@ -33,9 +34,22 @@ def report(tmp_path_factory):
     save_model(RigAnything.from_preset("tiny", max_joints=8, sampling_steps=5), tiny_model_dir)
     synthetic = write_bars(folder / "synthetic", {"humanoid": 3, "serpent": 1}, split="train")
     real = write_bars(folder / "real", {"articulated": 2}, package="somepackage")
-    options = ["--synthetic", str(synthetic), "--real", str(real), "--scores", str(folder / "scores.json"),
-               "--doc", str(folder / "RESULTS.md"), "--gallery", str(folder / "gallery.png"),
-               "--model", str(tiny_model_dir), "--limit", "2"]
+    options = [
+        "--synthetic",
+        str(synthetic),
+        "--real",
+        str(real),
+        "--scores",
+        str(folder / "scores.json"),
+        "--doc",
+        str(folder / "RESULTS.md"),
+        "--gallery",
+        str(folder / "gallery.png"),
+        "--model",
+        str(tiny_model_dir),
+        "--limit",
+        "2",
+    ]
     results.main(["evaluate", *options])
     results.main(["report", *options])
     return folder
@@ -68,4 +82,6 @@ def test_the_report_prints_the_numbers_of_the_scores_file(report):
     assert row.split(" | ")[3] == f"{model['iou']:.3f}"
     assert "| **all** | 3 | **model** |" in doc
     assert scores["provenance"]["commit"].split()[0] in doc
-    assert (report / "gallery.png").stat().st_size > 0 and "![real meshes rigged by the model](gallery.png)" in doc
+    assert (
+        report / "gallery.png"
+    ).stat().st_size > 0 and "![real meshes rigged by the model](gallery.png)" in doc

@@ -5,6 +5,7 @@ the ports are free ones picked at start, so the cluster touches nothing of the m
 Slurm or munge setup. Client commands find it through `SLURM_CONF` (see `env`).
 Settings that run in a container without an init system: no systemd, no cgroups, one node of 2 CPUs.
 """
+
 from __future__ import annotations
 
 import getpass
@@ -89,8 +90,10 @@ class LocalSlurmCluster:
         exit raises with its output and the daemons' logs."""
         done = subprocess.run(cmd, env=self.env, capture_output=True, text=True, timeout=timeout, check=False)
         if check and done.returncode != 0:
-            raise RuntimeError(f"{' '.join(cmd)} exited with {done.returncode}\n{done.stdout}{done.stderr}\n"
-                               f"{self.log_tails()}")
+            raise RuntimeError(
+                f"{' '.join(cmd)} exited with {done.returncode}\n{done.stdout}{done.stderr}\n"
+                f"{self.log_tails()}"
+            )
         return done
 
     def start(self, timeout: float = 60) -> None:
@@ -102,17 +105,32 @@ class LocalSlurmCluster:
         key.write_bytes(os.urandom(1024))
         key.chmod(0o400)
         (self.root / "plugstack.conf").write_text("")  # keep /etc/slurm/plugstack.conf out
-        self.conf.write_text(SLURM_CONF.format(root=self.root, ctld_port=free_port(),
-                                               slurmd_port=free_port(), cpus=CPUS,
-                                               user=getpass.getuser()))
+        self.conf.write_text(
+            SLURM_CONF.format(
+                root=self.root,
+                ctld_port=free_port(),
+                slurmd_port=free_port(),
+                cpus=CPUS,
+                user=getpass.getuser(),
+            )
+        )
         munge = self.root / "munge"
-        self.run("munged", "--force", f"--key-file={key}", f"--socket={munge}/munge.socket",
-                 f"--pid-file={self.pid_file('munged')}", f"--log-file={self.root}/log/munged.log",
-                 f"--seed-file={munge}/munged.seed")
+        self.run(
+            "munged",
+            "--force",
+            f"--key-file={key}",
+            f"--socket={munge}/munge.socket",
+            f"--pid-file={self.pid_file('munged')}",
+            f"--log-file={self.root}/log/munged.log",
+            f"--seed-file={munge}/munged.seed",
+        )
         self.run("slurmctld", "-f", str(self.conf))
         self.run("slurmd", "-f", str(self.conf), "-N", "localhost")
-        self.wait_for(lambda: self.run("sinfo", "-h", "-o", "%T", check=False).stdout.strip() == "idle",
-                      timeout, "the node to become idle in sinfo")
+        self.wait_for(
+            lambda: self.run("sinfo", "-h", "-o", "%T", check=False).stdout.strip() == "idle",
+            timeout,
+            "the node to become idle in sinfo",
+        )
 
     def wait_for(self, condition, timeout: float, what: str, poll: float = 0.5) -> None:
         """Poll `condition()` until it is true; on timeout, fail with the daemons' log tails."""
@@ -136,8 +154,11 @@ class LocalSlurmCluster:
         if self.conf.exists():
             try:
                 self.run("scancel", "--full", f"--user={getpass.getuser()}", timeout=10, check=False)
-                self.wait_for(lambda: not self.run("squeue", "-h", check=False, timeout=10).stdout.strip(),
-                              timeout, "the cancelled jobs to end")
+                self.wait_for(
+                    lambda: not self.run("squeue", "-h", check=False, timeout=10).stdout.strip(),
+                    timeout,
+                    "the cancelled jobs to end",
+                )
             except (subprocess.TimeoutExpired, TimeoutError):
                 pass  # the sweep below ends them
         for daemon in DAEMONS:

@@ -1,4 +1,5 @@
 """Fixtures of the SLURM tests: a private single-node Slurm cluster, started once per module."""
+
 from __future__ import annotations
 
 import os
@@ -15,8 +16,10 @@ def slurm_cluster(tmp_path_factory) -> LocalSlurmCluster:
     """A running cluster (2 CPUs on loopback); its daemons are stopped even when a test fails."""
     missing = missing_binaries()
     if missing:
-        pytest.skip(f"Slurm is not installed (missing {', '.join(missing)}); "
-                    "apt-get install slurmctld slurmd slurm-client munge")
+        pytest.skip(
+            f"Slurm is not installed (missing {', '.join(missing)}); "
+            "apt-get install slurmctld slurmd slurm-client munge"
+        )
     cluster = LocalSlurmCluster(tmp_path_factory.mktemp("slurm"))
     cluster.env["PYTHON"] = sys.executable  # the interpreter train.sbatch's srun starts
     # tests/ for --trainer.callbacks+=probes.NAME; the checkout's root, so that the jobs run this

@@ -1,6 +1,7 @@
 """slurm/train.sbatch on a real (private, single-node) Slurm cluster: a 2-task DDP fit on gloo,
 then the preemption path with one validation shard for the two tasks: SIGUSR1 while both are
 validating -> hpc_ckpt_1.ckpt -> requeue -> the job resumes from it."""
+
 from __future__ import annotations
 
 import csv
@@ -19,7 +20,12 @@ pytestmark = pytest.mark.slow
 
 def sbatch_options(workdir: Path) -> list[str]:
     """Two CPU tasks on the one node; the job runs in `workdir` and appends its log to job.out."""
-    return ["--ntasks-per-node=2", "--cpus-per-task=1", f"--chdir={workdir}", f"--output={workdir / 'job.out'}"]
+    return [
+        "--ntasks-per-node=2",
+        "--cpus-per-task=1",
+        f"--chdir={workdir}",
+        f"--output={workdir / 'job.out'}",
+    ]
 
 
 def fit_args(shards: Path, workdir: Path, steps: int, validate_every: int | None = None) -> list[str]:
@@ -30,15 +36,29 @@ def fit_args(shards: Path, workdir: Path, steps: int, validate_every: int | None
     if validate_every is None:
         data = ["--data.val=null", "--data.batch_size=2", f"--data.batches_per_epoch={steps}"]
     else:
-        data = [f"--data.val={shards}/train-000000.tar", "--data.batch_size=1",
-                f"--data.batches_per_epoch={validate_every}", "--model.generation_shapes=2",
-                "--model.picture_shapes=0", "--model.network.sampling_steps=5",
-                "--trainer.callbacks+=probes.SignalledValidation"]
+        data = [
+            f"--data.val={shards}/train-000000.tar",
+            "--data.batch_size=1",
+            f"--data.batches_per_epoch={validate_every}",
+            "--model.generation_shapes=2",
+            "--model.picture_shapes=0",
+            "--model.network.sampling_steps=5",
+            "--trainer.callbacks+=probes.SignalledValidation",
+        ]
     return [
-        str(REPO / "configs" / "quickstart.yaml"), "--model", str(REPO / "configs" / "model" / "tiny.yaml"),
-        f"--data.train={shards}", "--data.test=null", *data, "--data.num_workers=0",
-        f"--trainer.max_steps={steps}", "--trainer.accelerator=cpu", "--trainer.strategy=ddp",
-        "--trainer.precision=32-true", "--trainer.enable_progress_bar=false", "--trainer.log_every_n_steps=1",
+        str(REPO / "configs" / "quickstart.yaml"),
+        "--model",
+        str(REPO / "configs" / "model" / "tiny.yaml"),
+        f"--data.train={shards}",
+        "--data.test=null",
+        *data,
+        "--data.num_workers=0",
+        f"--trainer.max_steps={steps}",
+        "--trainer.accelerator=cpu",
+        "--trainer.strategy=ddp",
+        "--trainer.precision=32-true",
+        "--trainer.enable_progress_bar=false",
+        "--trainer.log_every_n_steps=1",
         f"--trainer.logger.init_args.save_dir={workdir / 'logs'}",
         "--trainer.logger.init_args.flush_logs_every_n_steps=1",
     ]
@@ -102,8 +122,9 @@ def wait_on_job(cluster, job: str, workdir: Path, condition, what: str) -> None:
             size, changed = grown, now
         if now - changed > STALL_S or now - start > LIMIT_S:
             why = f"no new log line for {STALL_S} s" if now - changed > STALL_S else f"over {LIMIT_S} s"
-            raise AssertionError(f"job {job}: {why} waiting for {what}\n{job_output(workdir)[-4000:]}\n"
-                                 f"{cluster.log_tails()}")
+            raise AssertionError(
+                f"job {job}: {why} waiting for {what}\n{job_output(workdir)[-4000:]}\n{cluster.log_tails()}"
+            )
         time.sleep(1.0)
 
 
@@ -115,8 +136,13 @@ def job_ended(cluster, job: str) -> bool:
 def two_step_job(slurm_cluster, synthetic_shards, tmp_path_factory):
     """(workdir, job id, job log) of a finished job: 2 steps on 2 DDP tasks."""
     workdir = tmp_path_factory.mktemp("two_step_job")
-    job = slurm_cluster.run("sbatch", "--parsable", *sbatch_options(workdir), str(SBATCH),
-                            *fit_args(synthetic_shards, workdir, steps=2)).stdout.strip()
+    job = slurm_cluster.run(
+        "sbatch",
+        "--parsable",
+        *sbatch_options(workdir),
+        str(SBATCH),
+        *fit_args(synthetic_shards, workdir, steps=2),
+    ).stdout.strip()
     wait_on_job(slurm_cluster, job, workdir, lambda: job_ended(slurm_cluster, job), "the job to end")
     log = job_output(workdir)
     fields = job_fields(slurm_cluster, job)
@@ -140,23 +166,40 @@ def test_sbatch_runs_a_two_task_ddp_fit(two_step_job):
 
 @pytest.mark.timeout(3 * LIMIT_S)
 def test_sigusr1_while_validating_writes_hpc_checkpoint_and_the_requeued_job_resumes_from_it(
-        slurm_cluster, synthetic_shards, two_step_job, tmp_path):
+    slurm_cluster, synthetic_shards, two_step_job, tmp_path
+):
     steps = 10  # from step 2 on, a validation every 4 steps: the first one is signalled
     # the job continues the 2-step job (to a longer budget, on purpose); once requeued it must take
     # its own hpc checkpoint instead (train.sbatch adds that --ckpt_path)
     earlier = run_dir(two_step_job[0], two_step_job[1]) / "checkpoints" / "last.ckpt"
-    job = slurm_cluster.run("sbatch", "--parsable", *sbatch_options(tmp_path), str(SBATCH),
-                            *fit_args(synthetic_shards, tmp_path, steps, validate_every=4),
-                            f"--ckpt_path={earlier}", "--change_budget=true").stdout.strip()
+    job = slurm_cluster.run(
+        "sbatch",
+        "--parsable",
+        *sbatch_options(tmp_path),
+        str(SBATCH),
+        *fit_args(synthetic_shards, tmp_path, steps, validate_every=4),
+        f"--ckpt_path={earlier}",
+        "--change_budget=true",
+    ).stdout.strip()
     folder = run_dir(tmp_path, job)
     markers = [folder / f"validating{rank}" for rank in (0, 1)]
-    wait_on_job(slurm_cluster, job, tmp_path, lambda: all(marker.exists() for marker in markers),
-                "both tasks to validate")
+    wait_on_job(
+        slurm_cluster,
+        job,
+        tmp_path,
+        lambda: all(marker.exists() for marker in markers),
+        "both tasks to validate",
+    )
     # as SLURM does 90 s before the time limit (--signal=SIGUSR1@90): to the tasks, not the batch shell
     slurm_cluster.run("scancel", "--signal=USR1", job)
     # the checkpoint is written before the requeue: once the job is pending, the file is complete
-    wait_on_job(slurm_cluster, job, tmp_path, lambda: job_fields(slurm_cluster, job)["JobState"] == "PENDING",
-                "the job to be requeued")
+    wait_on_job(
+        slurm_cluster,
+        job,
+        tmp_path,
+        lambda: job_fields(slurm_cluster, job)["JobState"] == "PENDING",
+        "the job to be requeued",
+    )
     hpc = folder / "hpc_ckpt_1.ckpt"
     saved = global_step(hpc)
     first = csv_rows(version_dir(tmp_path, 0) / "metrics.csv")
@@ -166,8 +209,9 @@ def test_sigusr1_while_validating_writes_hpc_checkpoint_and_the_requeued_job_res
     assert not (folder / "checkpoints").exists()  # no checkpoint of the cut validation
     # a requeued job may start only ~2 minutes later; let it start now
     slurm_cluster.run("scontrol", "update", f"JobId={job}", "StartTime=now")
-    wait_on_job(slurm_cluster, job, tmp_path, lambda: job_ended(slurm_cluster, job),
-                "the requeued job to finish")
+    wait_on_job(
+        slurm_cluster, job, tmp_path, lambda: job_ended(slurm_cluster, job), "the requeued job to finish"
+    )
     fields = job_fields(slurm_cluster, job)
     log = (tmp_path / "job.out").read_text()
     assert (fields["JobState"], fields["ExitCode"], fields["Restarts"]) == ("COMPLETED", "0:0", "1"), log

@@ -1,4 +1,5 @@
 """studies/generated_skeletons.py: near-duplicate joints, by their relation in the tree."""
+
 from __future__ import annotations
 
 import importlib.util
@@ -8,7 +9,9 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parents[2]
 
-spec = importlib.util.spec_from_file_location("generated_skeletons", REPO / "studies" / "generated_skeletons.py")
+spec = importlib.util.spec_from_file_location(
+    "generated_skeletons", REPO / "studies" / "generated_skeletons.py"
+)
 generated_skeletons = importlib.util.module_from_spec(spec)
 spec.loader.exec_module(generated_skeletons)
 
@@ -16,14 +19,16 @@ spec.loader.exec_module(generated_skeletons)
 def test_near_duplicates_are_counted_by_the_relation_of_the_nearest_earlier_joint():
     # 0 root; 1, 2 its children; 3 child of 1; 4 child of 3; 5 child of 2
     parents = np.array([-1, 0, 0, 1, 3, 2])
-    joints = np.array([
-        [0.0, 0.0, 0.0],
-        [0.01, 0.0, 0.0],  # on its parent (0)
-        [1.0, 0.0, 0.0],
-        [1.0, 0.01, 0.0],  # nearest earlier: 2, not in its line (other)
-        [0.0, 0.0, 0.01],  # nearest earlier: 0, its great-grandparent (other); 1 is 0.014 away
-        [5.0, 0.0, 0.0],  # far from all
-    ])
+    joints = np.array(
+        [
+            [0.0, 0.0, 0.0],
+            [0.01, 0.0, 0.0],  # on its parent (0)
+            [1.0, 0.0, 0.0],
+            [1.0, 0.01, 0.0],  # nearest earlier: 2, not in its line (other)
+            [0.0, 0.0, 0.01],  # nearest earlier: 0, its great-grandparent (other); 1 is 0.014 away
+            [5.0, 0.0, 0.0],  # far from all
+        ]
+    )
     found = generated_skeletons.near_duplicates(joints, parents, radius=0.05)
     assert found == {"parent": 1, "other": 2}
     assert generated_skeletons.near_duplicates(joints, parents, radius=0.005) == {}

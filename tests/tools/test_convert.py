@@ -331,8 +331,9 @@ def test_a_joint_inside_overlapping_closed_pieces_is_inside():
     a, b = (trimesh.creation.icosphere(3, 1.0).apply_translation([x, 0, 0]) for x in (-0.5, 0.5))
     mesh = trimesh.util.concatenate([a, b])
     joints = np.array([[0, 0, 0], [1.2, 0, 0], [3, 0, 0]], float)
-    np.testing.assert_allclose(convert.joints_outside(mesh.vertices, mesh.faces, joints), [0, 0, 1.5], atol=0.01)
-
+    np.testing.assert_allclose(
+        convert.joints_outside(mesh.vertices, mesh.faces, joints), [0, 0, 1.5], atol=0.01
+    )
 
 
 def with_ground_root(rig: Rig, at, children=(0,)) -> Rig:

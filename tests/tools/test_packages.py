@@ -48,7 +48,9 @@ def test_c4group_unpacks_child_groups_and_filters_suffixes(tmp_path):
     path.write_bytes(group_bytes([("Clonk.ocd", inner, True), ("Clonk.skeleton", b"bones", False)], True))
     written = unpack_group(path, tmp_path / "out", (".mesh", ".skeleton"))
     assert sorted(p.relative_to(tmp_path / "out").as_posix() for p in written) == [
-        "Clonk.ocd/Graphics.mesh", "Clonk.skeleton"]
+        "Clonk.ocd/Graphics.mesh",
+        "Clonk.skeleton",
+    ]
     assert (tmp_path / "out" / "Clonk.ocd" / "Graphics.mesh").read_bytes() == b"mesh bytes"
 
 
@@ -94,8 +96,14 @@ def box_pmd(height: float = 2.0) -> bytes:
 
 def package(name, split, files):
     return Package(
-        name=name, registry="apt", split=split, licence=f"licence of {name}", licence_file="copyright",
-        files=files, default_category="quadruped", categories=((r"person", "humanoid"),),
+        name=name,
+        registry="apt",
+        split=split,
+        licence=f"licence of {name}",
+        licence_file="copyright",
+        files=files,
+        default_category="quadruped",
+        categories=((r"person", "humanoid"),),
     )
 
 
@@ -162,8 +170,12 @@ def test_written_sample_carries_provenance(tmp_path, monkeypatch):
     root = tmp_path / "pkg"
     mod_root(root, {"person.pmd": box_pmd()})
     monkeypatch.setattr(build, "stage", lambda pkg, cache: Staged(pkg, "2.0", root, root, "installed"))
-    build.run_packages(tmp_path / "out", tmp_path / "cache", [package("pkg", "test", ("art/meshes/*.pmd",))],
-                       rules=FilterRules(min_vertices=8, min_faces=8))
+    build.run_packages(
+        tmp_path / "out",
+        tmp_path / "cache",
+        [package("pkg", "test", ("art/meshes/*.pmd",))],
+        rules=FilterRules(min_vertices=8, min_faces=8),
+    )
     shard = next((tmp_path / "out").glob("test-*.tar"))
     (sample,) = list(wds.WebDataset(str(shard), shardshuffle=False))
     asset = decode_sample(sample)

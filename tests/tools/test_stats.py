@@ -1,4 +1,5 @@
 """`rig-data stats` (data_tools.stats): counts against hand-made shards, broken shards reported."""
+
 from __future__ import annotations
 
 import io
@@ -24,8 +25,15 @@ def make_asset(key: str, category: str, num_joints: int, num_vertices: int) -> A
     """A small valid asset: a joint chain, vertices skinned one-hot, a fan of V - 2 faces."""
     rng = np.random.default_rng(num_vertices)
     weights = np.eye(num_joints, dtype=np.float32)[rng.integers(0, num_joints, num_vertices)]
-    rig = Rig(rng.normal(size=(num_joints, 3)), np.arange(num_joints) - 1, [f"j{k}" for k in range(num_joints)], weights)
-    faces = np.stack([np.zeros(num_vertices - 2), np.arange(1, num_vertices - 1), np.arange(2, num_vertices)], 1)
+    rig = Rig(
+        rng.normal(size=(num_joints, 3)),
+        np.arange(num_joints) - 1,
+        [f"j{k}" for k in range(num_joints)],
+        weights,
+    )
+    faces = np.stack(
+        [np.zeros(num_vertices - 2), np.arange(1, num_vertices - 1), np.arange(2, num_vertices)], 1
+    )
     return Asset(key, rng.normal(size=(num_vertices, 3)), faces.astype(np.int32), rig, category=category)
 
 
@@ -68,7 +76,12 @@ def test_run_stats_writes_json_and_both_charts(shards, tmp_path):
     out = tmp_path / "stats"
     stats = run_stats(str(shards / "part-{a,b}.tar"), out)
     written = json.loads((out / "stats.json").read_text())
-    assert written["categories"] == stats["categories"] and written["joint_count_histogram"] == {"2": 1, "3": 2, "5": 2, "7": 1}
+    assert written["categories"] == stats["categories"] and written["joint_count_histogram"] == {
+        "2": 1,
+        "3": 2,
+        "5": 2,
+        "7": 1,
+    }
     for name in ("categories.png", "joint_counts.png"):
         with Image.open(out / name) as image:
             assert image.format == "PNG" and image.width >= 300 and image.height >= 200
@@ -96,7 +109,9 @@ def test_broken_shards_and_samples_are_reported_not_fatal(shards, tmp_path, caps
     assert len(broken) == 4
     assert broken[0].startswith(str(shards / "truncated.tar") + ": unreadable shard")
     assert broken[1].startswith(str(shards / "garbage.tar") + ": unreadable shard")
-    assert broken[2].startswith(f"{shards / 'bad-sample.tar'}: sample bad0: field rig.npz is not a readable .npz")
+    assert broken[2].startswith(
+        f"{shards / 'bad-sample.tar'}: sample bad0: field rig.npz is not a readable .npz"
+    )
     assert broken[3] == f"{shards / 'missing.tar'}: unreadable shard (No such file or directory)"
     assert capsys.readouterr().err.count("skipped: ") == 4
     assert (out / "categories.png").is_file() and (out / "joint_counts.png").is_file()

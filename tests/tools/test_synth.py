@@ -1,5 +1,6 @@
 """The procedural rigged-asset generator (data_tools.synth): validity, meshes, skins, shards,
 and the variety it draws (poses, clothing, accessories, thin parts) at its stated rates."""
+
 from __future__ import annotations
 
 import json
@@ -23,10 +24,21 @@ DRAWS = 150  # skeletons per category drawn by the builders alone (no meshing: a
 # the joint counts each kind of asset can have, as the builders' docstrings and
 # docs/synthetic_data.md state them
 JOINT_RANGES = {
-    "humanoid": (21, 64), "quadruped": (26, 64), "bird": (34, 54), "bat": (36, 45), "fish": (12, 43),
-    "octopus": (35, 59), "squid": (38, 58), "insect": (35, 59), "spider": (37, 49),
-    "scorpion": (51, 63), "snake": (11, 64),
-    "desk_lamp": (6, 7), "cabinet": (5, 13), "robot_arm": (7, 10), "vehicle": (5, 12),
+    "humanoid": (21, 64),
+    "quadruped": (26, 64),
+    "bird": (34, 54),
+    "bat": (36, 45),
+    "fish": (12, 43),
+    "octopus": (35, 59),
+    "squid": (38, 58),
+    "insect": (35, 59),
+    "spider": (37, 49),
+    "scorpion": (51, 63),
+    "snake": (11, 64),
+    "desk_lamp": (6, 7),
+    "cabinet": (5, 13),
+    "robot_arm": (7, 10),
+    "vehicle": (5, 12),
 }
 
 
@@ -64,26 +76,41 @@ def _first_drafts(category: str, wanted, count: int = 1, seed: int = 12) -> list
 def dressed() -> list:
     """Humanoids in clothes and with props, rigid shells (helmet, belt) and sitting or
     crouching; animals with a collar or a saddle."""
+
     def kinds(body):
         return {item.kind for item in body.items}
 
-    return (_first_drafts("humanoid", lambda b: {"shirt", "trousers"} <= kinds(b))
-            + _first_drafts("humanoid", lambda b: kinds(b) & {"robe", "skirt"} and kinds(b) & {"belt", "helmet"})
-            + _first_drafts("humanoid", lambda b: kinds(b) & {"sword", "staff"} and kinds(b) & {"hat", "backpack", "shield"})
-            + _first_drafts("humanoid", lambda b: b.pose in ("sit", "crouch") and kinds(b))
-            + _first_drafts("quadruped", lambda b: kinds(b) & {"collar", "saddle"}))
+    return (
+        _first_drafts("humanoid", lambda b: {"shirt", "trousers"} <= kinds(b))
+        + _first_drafts("humanoid", lambda b: kinds(b) & {"robe", "skirt"} and kinds(b) & {"belt", "helmet"})
+        + _first_drafts(
+            "humanoid", lambda b: kinds(b) & {"sword", "staff"} and kinds(b) & {"hat", "backpack", "shield"}
+        )
+        + _first_drafts("humanoid", lambda b: b.pose in ("sit", "crouch") and kinds(b))
+        + _first_drafts("quadruped", lambda b: kinds(b) & {"collar", "saddle"})
+    )
 
 
-THIN = {"humanoid": "cape", "quadruped": "whiskers", "avian": "wings", "marine": "barbels", "insectoid": "antennae",
-        "serpent": "tongue"}
+THIN = {
+    "humanoid": "cape",
+    "quadruped": "whiskers",
+    "avian": "wings",
+    "marine": "barbels",
+    "insectoid": "antennae",
+    "serpent": "tongue",
+}
 
 
 @pytest.fixture(scope="module")
 def thin() -> list:
     """One asset with each kind of thin part: a cape, whiskers, a bat's wing membranes,
     barbels, antennae, a forked tongue."""
-    return [_first_drafts(c, lambda b, f=feature: f in b.features() and (c != "avian" or b.variant == "bat"))[0]
-            for c, feature in THIN.items()]
+    return [
+        _first_drafts(
+            c, lambda b, f=feature, c=c: f in b.features() and (c != "avian" or b.variant == "bat")
+        )[0]
+        for c, feature in THIN.items()
+    ]
 
 
 def _edges(faces: np.ndarray) -> np.ndarray:
@@ -95,7 +122,15 @@ def _count(names: list[str], pattern: str) -> int:
 
 
 def test_categories_cover_the_paper_and_cycle():
-    assert set(CATEGORIES) == {"humanoid", "quadruped", "avian", "marine", "insectoid", "articulated", "serpent"}
+    assert set(CATEGORIES) == {
+        "humanoid",
+        "quadruped",
+        "avian",
+        "marine",
+        "insectoid",
+        "articulated",
+        "serpent",
+    }
     assert {category_of(i) for i in range(len(CATEGORIES))} == set(CATEGORIES)
 
 
@@ -133,17 +168,20 @@ def _limbs_are_right(body) -> bool:
     names = body.names
     fingers = _count(names, r"l_(thumb|index|middle|ring|pinky)_1")
     checks = {
-        "humanoid": _count(names, r"[lr]_(hip|knee|ankle|shoulder|elbow|wrist)") == 12 and fingers in (0, 2, 3, 4, 5),
+        "humanoid": _count(names, r"[lr]_(hip|knee|ankle|shoulder|elbow|wrist)") == 12
+        and fingers in (0, 2, 3, 4, 5),
         "quadruped": _count(names, r"[lr]_(hind|front)_toe_end") == 4,
         "bird": _count(names, r"[lr]_wing_end") == 2 and _count(names, r"l_toe_\d_end") in (2, 3, 4),
-        "bat": _count(names, r"[lr]_wing_wrist") == 2 and _count(names, r"l_wing_finger_\d_end") in (3, 4)
+        "bat": _count(names, r"[lr]_wing_wrist") == 2
+        and _count(names, r"l_wing_finger_\d_end") in (3, 4)
         and _count(names, r"[lr]_foot_end") == 2,
         "fish": "tail_fin_end" in names and _count(names, r"[lr]_pectoral_fin_end") == 2,
         "octopus": _count(names, r"arm_\d_end") == 8 and _count(names, r"tentacle_\d_end") == 0,
         "squid": _count(names, r"arm_\d_end") == 8 and _count(names, r"tentacle_\d_end") == 2,
         "insect": _count(names, r"[lr]_leg_\d_end") == 6 and _count(names, r"[lr]_antenna_end") == 2,
         "spider": _count(names, r"[lr]_leg_\d_end") == 8,
-        "scorpion": _count(names, r"[lr]_leg_\d_end") == 8 and _count(names, r"[lr]_claw_(upper|lower)_end") == 4
+        "scorpion": _count(names, r"[lr]_leg_\d_end") == 8
+        and _count(names, r"[lr]_claw_(upper|lower)_end") == 4
         and "tail_end" in names,
         "snake": _count(names, r"spine_\d+") >= 7 and "tail_end" in names,
         "desk_lamp": {"base", "swivel", "shoulder", "head"} <= set(names),
@@ -161,7 +199,10 @@ def test_every_kind_has_its_limbs_on_both_sides(bodies):
             variants.add(body.variant)
             assert _limbs_are_right(body), (category, body.variant, body.names)
             left = {name[2:] for name in body.names if name.startswith("l_")}
-            assert left == {name[2:] for name in body.names if name.startswith("r_")}, (body.variant, body.names)
+            assert left == {name[2:] for name in body.names if name.startswith("r_")}, (
+                body.variant,
+                body.names,
+            )
     assert variants == set(JOINT_RANGES)  # every kind of asset turned up
 
 
@@ -175,7 +216,9 @@ def test_proportions_vary(bodies):
             extent = np.ptp(joints, 0)
             aspects.append(np.sort(extent)[:2] / extent.max())
             child = np.flatnonzero(parents >= 0)
-            bones.append(np.linalg.norm(joints[child] - joints[parents[child]], axis=1).mean() / np.linalg.norm(extent))
+            bones.append(
+                np.linalg.norm(joints[child] - joints[parents[child]], axis=1).mean() / np.linalg.norm(extent)
+            )
         assert np.std(aspects, 0).min() > 0.03, category
         assert np.std(bones) / np.mean(bones) > 0.05, category
 
@@ -280,8 +323,11 @@ def test_creature_weights_are_smooth_and_follow_the_bones(drafts, category):
         assert jump.mean() < 0.25 and np.percentile(jump, 99) < 0.7 and jump.max() < 1.5
         # on the body, the dominant joint is mostly the parent of the nearest bone (it moves that bone)
         child = np.flatnonzero(rig.parents >= 0)
-        nearest = segment_distances(asset.vertices[body].astype(float), rig.joints[rig.parents[child]].astype(float),
-                                    rig.joints[child].astype(float)).argmin(1)
+        nearest = segment_distances(
+            asset.vertices[body].astype(float),
+            rig.joints[rig.parents[child]].astype(float),
+            rig.joints[child].astype(float),
+        ).argmin(1)
         assert (rig.parents[child][nearest] == weights[body].argmax(1)).mean() > 0.75
         # end effectors (leaves) own no geometry in creatures
         leaves = [k for k, kids in enumerate(children_of(rig.parents)) if not kids]
@@ -308,7 +354,11 @@ def test_more_seeds_give_closed_meshes_with_joints_inside(category):
     for index in range(3):
         draft = generate_draft(2026, index, category)
         _check_pieces(draft)
-        assert trimesh.Trimesh(draft.asset.vertices, draft.asset.faces, process=False).contains(draft.asset.rig.joints).all()
+        assert (
+            trimesh.Trimesh(draft.asset.vertices, draft.asset.faces, process=False)
+            .contains(draft.asset.rig.joints)
+            .all()
+        )
 
 
 def test_articulated_objects_are_skinned_rigidly(assets):
@@ -329,7 +379,9 @@ def test_rigid_accessories_are_one_hot_on_the_joint_that_carries_them(dressed):
             # the vertices labelled with it lie on it (an independent check of the labels)
             part_values = draft.solid.layers.evaluate(draft.solid.vertices[labels == layer])[1][layer]
             assert np.abs(part_values).max() < draft.solid.step
-    assert {"belt", "collar", "saddle", "sword", "staff", "hat", "helmet", "backpack", "shield"} & seen >= {"sword"} | (seen - {"eyeballs"})
+    assert {"belt", "collar", "saddle", "sword", "staff", "hat", "helmet", "backpack", "shield"} & seen >= {
+        "sword"
+    } | (seen - {"eyeballs"})
 
 
 def test_clothing_is_skinned_smoothly_like_the_body_under_it(dressed):
@@ -390,20 +442,61 @@ def _radius(part) -> float:
 # (the outfit), an accessory or a feature. Budget checks (no room left for wings, horns) and
 # outfit substitutions (sitting characters wear no robes) make a few rates slightly lower.
 RATES = {
-    "humanoid": {"pose:t_pose": 0.15, "pose:a_pose": 0.25, "pose:arms_down": 0.15, "pose:relaxed": 0.2,
-                 "pose:bent_spine": 0.08, "pose:crouch": 0.09, "pose:sit": 0.08, "clothing:none": 0.45,
-                 "hat": 0.12, "helmet": 0.08, "backpack": 0.12, "sword": 0.1, "staff": 0.05, "shield": 0.1,
-                 "belt": 0.12, "eyeballs": 0.15, "ears": 0.2, "horns": 0.12, "wings": 0.08, "cape": 0.1,
-                 "tail or thin_tail": 0.25},
-    "quadruped": {"pose:stand": 0.3, "pose:walk": 0.35, "pose:crouch": 0.15, "pose:sit": 0.2, "ears": 0.55,
-                  "horns": 0.3, "whiskers": 0.25, "eyeballs": 0.25, "wings": 0.12, "tail or thin_tail": 0.85,
-                  "collar": 0.1, "saddle": 0.1},
+    "humanoid": {
+        "pose:t_pose": 0.15,
+        "pose:a_pose": 0.25,
+        "pose:arms_down": 0.15,
+        "pose:relaxed": 0.2,
+        "pose:bent_spine": 0.08,
+        "pose:crouch": 0.09,
+        "pose:sit": 0.08,
+        "clothing:none": 0.45,
+        "hat": 0.12,
+        "helmet": 0.08,
+        "backpack": 0.12,
+        "sword": 0.1,
+        "staff": 0.05,
+        "shield": 0.1,
+        "belt": 0.12,
+        "eyeballs": 0.15,
+        "ears": 0.2,
+        "horns": 0.12,
+        "wings": 0.08,
+        "cape": 0.1,
+        "tail or thin_tail": 0.25,
+    },
+    "quadruped": {
+        "pose:stand": 0.3,
+        "pose:walk": 0.35,
+        "pose:crouch": 0.15,
+        "pose:sit": 0.2,
+        "ears": 0.55,
+        "horns": 0.3,
+        "whiskers": 0.25,
+        "eyeballs": 0.25,
+        "wings": 0.12,
+        "tail or thin_tail": 0.85,
+        "collar": 0.1,
+        "saddle": 0.1,
+    },
     "avian": {"variant:bat": 0.3, "eyeballs": 0.3},
     "marine": {"variant:fish": 0.6, "barbels": 0.6 * 0.25, "eyeballs": 0.6 * 0.4, "pose:turn": 0.6 * 0.15},
-    "insectoid": {"pose:stand": 0.6, "pose:crouch": 0.25, "pose:raised_front": 0.15, "horns": 0.5 * 0.25,
-                  "thin_legs": 0.3 * 0.4},
-    "serpent": {"pose:slither": 0.5, "pose:rearing": 0.3, "pose:coiled": 0.2, "hood": 0.5 * 0.3, "tongue": 0.3,
-                "horns": 0.1, "eyeballs": 0.3},
+    "insectoid": {
+        "pose:stand": 0.6,
+        "pose:crouch": 0.25,
+        "pose:raised_front": 0.15,
+        "horns": 0.5 * 0.25,
+        "thin_legs": 0.3 * 0.4,
+    },
+    "serpent": {
+        "pose:slither": 0.5,
+        "pose:rearing": 0.3,
+        "pose:coiled": 0.2,
+        "hood": 0.5 * 0.3,
+        "tongue": 0.3,
+        "horns": 0.1,
+        "eyeballs": 0.3,
+    },
 }
 
 
@@ -442,6 +535,7 @@ def test_rest_poses_shape_the_skeleton(bodies):
     """The pose names what the joints show: arms level in a T-pose and hanging when down, thighs
     forward when sitting, knees folded when crouching, the spine leaning when bent; quadrupeds
     raise the chest to sit; coiled snakes wind at least one full turn."""
+
     def at(body, name):
         return np.asarray(body.positions[body.names.index(name)])
 
@@ -454,9 +548,13 @@ def test_rest_poses_shape_the_skeleton(bodies):
         thigh = unit_vector(knee - hip)
         pose = body.pose
         checked.add(pose)
-        assert {"t_pose": drop < 0.25, "arms_down": drop > 0.7, "sit": thigh[2] > 0.85,
-                "crouch": _angle(knee - hip, ankle - knee) > 80,
-                "bent_spine": _angle(at(body, "neck") - at(body, "pelvis"), np.array([0, 1, 0])) > 20}.get(pose, True), (pose, drop)
+        assert {
+            "t_pose": drop < 0.25,
+            "arms_down": drop > 0.7,
+            "sit": thigh[2] > 0.85,
+            "crouch": _angle(knee - hip, ankle - knee) > 80,
+            "bent_spine": _angle(at(body, "neck") - at(body, "pelvis"), np.array([0, 1, 0])) > 20,
+        }.get(pose, True), (pose, drop)
     assert {"t_pose", "arms_down", "sit", "crouch", "bent_spine"} <= checked
     rises = {}
     for body in bodies["quadruped"]:
@@ -465,7 +563,9 @@ def test_rest_poses_shape_the_skeleton(bodies):
     assert np.median(rises[True]) > 25 and abs(np.median(rises[False])) < 8
     for body in bodies["serpent"]:
         if body.pose == "coiled":
-            spine = np.asarray(body.positions)[[k for k, n in enumerate(body.names) if n.startswith("spine_") or n == "tail_end"]]
+            spine = np.asarray(body.positions)[
+                [k for k, n in enumerate(body.names) if n.startswith("spine_") or n == "tail_end"]
+            ]
             heading = np.unwrap(np.arctan2(*np.diff(spine[:, [0, 2]], axis=0).T[::-1]))
             assert abs(heading[-1] - heading[0]) > 2 * np.pi * 0.9
 
@@ -484,7 +584,11 @@ def test_run_synth_writes_readable_shards_independent_of_workers(tmp_path):
     decoded = {}
     for split in index["splits"].values():
         urls = [str(tmp_path / "a" / shard) for shard in split["shards"]]
-        samples = [decode_sample(s) for s in wds.WebDataset(urls, shardshuffle=False, empty_check=False)] if urls else []
+        samples = (
+            [decode_sample(s) for s in wds.WebDataset(urls, shardshuffle=False, empty_check=False)]
+            if urls
+            else []
+        )
         assert len(samples) == split["num_samples"]
         for asset in samples:
             asset.rig.validate(num_vertices=len(asset.vertices), max_joints=MAX_JOINTS)
@@ -495,7 +599,7 @@ def test_run_synth_writes_readable_shards_independent_of_workers(tmp_path):
     assert run_synth(tmp_path / "b", num=num, seed=3, shard_size=4, workers=1) == index
     for split in index["splits"].values():
         urls = [str(tmp_path / "b" / shard) for shard in split["shards"]]
-        for sample in (wds.WebDataset(urls, shardshuffle=False, empty_check=False) if urls else []):
+        for sample in wds.WebDataset(urls, shardshuffle=False, empty_check=False) if urls else []:
             asset = decode_sample(sample)
             np.testing.assert_array_equal(asset.vertices, decoded[asset.key].vertices)
             np.testing.assert_array_equal(asset.rig.weights, decoded[asset.key].rig.weights)
