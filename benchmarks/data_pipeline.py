@@ -28,7 +28,7 @@ from rig_lightning.data.cache import asset_bytes
 from rig_lightning.data.sampling import Surface
 from rig_lightning.io.shards import decode_sample
 from rig_lightning.model import RigAnything
-from rig_lightning.training import NETWORK_INPUTS, adamw
+from rig_lightning.training import adamw, network_inputs
 
 
 def dataset_dir(args, scratch: Path) -> Path:
@@ -105,11 +105,11 @@ def training_rates(batch: dict, steps: int):
     torch.manual_seed(0)
     model = RigAnything.from_preset("small")
     optimizer = adamw(model, lr=1e-4, weight_decay=0.05, betas=(0.9, 0.95))  # training's optimizer
-    inputs = [batch[key] for key in NETWORK_INPUTS]
+    inputs = network_inputs(batch)
 
     def step():
         optimizer.zero_grad(set_to_none=True)
-        model(*inputs)["loss"].backward()
+        model(**inputs)["loss"].backward()
         optimizer.step()
 
     step()

@@ -38,7 +38,7 @@ from torch.profiler import ProfilerActivity, profile
 from torch.utils import flop_counter
 
 from rig_lightning.metrics import SkeletonMetrics
-from rig_lightning.training import NETWORK_INPUTS, adamw
+from rig_lightning.training import adamw, network_inputs
 
 MATMUL_SIZE = 2048
 
@@ -84,7 +84,7 @@ def training_step(preset: str, batch_size: int, generator: torch.Generator, adam
     model = working_model(preset).train()
     c = model.config
     batch = random_batch(batch_size, c.num_points, c.max_joints, (7, min(63, c.max_joints)), generator)
-    inputs = [batch[key] for key in NETWORK_INPUTS]
+    inputs = network_inputs(batch)
     optimizer = adamw(model, lr=3e-4, weight_decay=0.05, betas=(0.9, 0.95))  # training's optimizer
     if adamw_loop:
         groups = [{"params": g["params"], "weight_decay": g["weight_decay"]} for g in optimizer.param_groups]
@@ -92,7 +92,7 @@ def training_step(preset: str, batch_size: int, generator: torch.Generator, adam
 
     def step() -> None:
         optimizer.zero_grad(set_to_none=True)
-        model(*inputs)["loss"].backward()
+        model(**inputs)["loss"].backward()
         torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
         optimizer.step()
 

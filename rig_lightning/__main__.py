@@ -107,6 +107,9 @@ def main(argv: list[str] | None = None) -> int:
         return 0 if argv else USAGE_ERROR
     if argv[0] in TYPED:
         return run_command(argv[0], argv[1:])
+    if argv[0] not in COMMANDS and not argv[0].startswith("-"):
+        print(f"rig-lightning: no subcommand {argv[0]!r}; one of {', '.join(COMMANDS)}", file=sys.stderr)
+        return USAGE_ERROR
     from rig_lightning.cli import cli_main
 
     cli_main(argv)

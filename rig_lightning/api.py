@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from rig_lightning.inference import RigOptions, generate_skeleton, skin_mesh
+from rig_lightning.inference import RigOptions, check_generation_options, generate_skeleton, skin_mesh
 from rig_lightning.io.mesh import check_mesh
 from rig_lightning.model import RigAnything
 from rig_lightning.model_files import generation_of, resolve_model_path
@@ -65,7 +65,7 @@ def rig_mesh(
     `seed` makes the result repeatable; `max_joints` caps the joints (default: the model's
     limit). `samples`, `temperature` and `pointer_temperature` default to the model's generation
     settings (`load_model`; a model without them: 4 samples at temperature 1.0). Raises
-    RigFileError (a bad mesh) or ValueError (bad settings)."""
+    RigFileError (a bad mesh) or ModelError, a ValueError (bad settings)."""
     vertices = np.asarray(vertices, np.float32)
     faces = np.asarray(faces, np.int64)
     check_mesh(vertices, faces, "mesh")
@@ -81,9 +81,9 @@ def rig_mesh(
         pointer_temperature=generation.pointer_temperature,
         max_joints=limit if max_joints is None else max_joints,
     )
-    temperatures = [t for t in (options.temperature, options.pointer_temperature) if t is not None]
-    if options.samples < 1 or options.max_joints < 1 or min(temperatures) < 0:
-        raise ValueError(f"need samples >= 1, max_joints >= 1 and temperatures >= 0; got {options}")
+    check_generation_options(
+        options.samples, options.temperature, options.pointer_temperature, options.max_joints, limit
+    )
     frame = Frame.of(vertices)
     unit = frame.to_unit(vertices)
     with torch.inference_mode():

@@ -30,7 +30,7 @@ import torch
 from torchmetrics import MeanMetric
 
 from rig_lightning.data import DataError, EvalStream, ExampleConfig, resolve_datasets
-from rig_lightning.inference import skin_vertices, vertex_normals
+from rig_lightning.inference import check_generation_options, skin_vertices, vertex_normals
 from rig_lightning.metrics import ConnectivityMetrics, SkeletonMetrics, SkinningMetrics
 from rig_lightning.model import RigAnything, Skeleton
 from rig_lightning.model_files import ModelError, generation_of, load_model, resolve_model_path
@@ -68,7 +68,7 @@ class EvalOptions:
     seed: int = 0
     temperature: float = 1.0
     pointer_temperature: float | None = None  # None: `temperature`
-    max_joints: int | None = None
+    max_joints: int = 64
     skin_threshold: float = 0.5
 
 
@@ -119,7 +119,7 @@ class Evaluation:
         predicted = model.generate(
             batch["points"],
             batch["normals"],
-            max_joints=options.max_joints or model.config.max_joints,
+            max_joints=options.max_joints,
             temperature=options.temperature,
             pointer_temperature=options.pointer_temperature,
             num_samples=options.samples,
@@ -233,24 +233,24 @@ def evaluate(
     """
     from tqdm import tqdm
 
-    if (
-        samples is not None
-        and samples < 1
-        or any(t is not None and t < 0 for t in (temperature, pointer_temperature))
-    ):
-        raise ModelError("--samples must be at least 1, --temperature and --pointer_temperature at least 0")
+    if batch_size < 1:
+        raise ModelError(f"--batch_size must be at least 1, got {batch_size}")
     model_path = resolve_model_path(model)
     network = load_model(model_path)
     generation = generation_of(network).overridden(
         temperature, pointer_temperature, samples, EvalOptions.samples
     )
+    limit = network.config.max_joints
     options = EvalOptions(
-        generation.num_samples,
-        seed,
-        generation.temperature,
-        generation.pointer_temperature,
-        max_joints,
-        skin_threshold,
+        samples=generation.num_samples,
+        seed=seed,
+        temperature=generation.temperature,
+        pointer_temperature=generation.pointer_temperature,
+        max_joints=limit if max_joints is None else max_joints,
+        skin_threshold=skin_threshold,
+    )
+    check_generation_options(
+        options.samples, options.temperature, options.pointer_temperature, options.max_joints, limit
     )
     config = ExampleConfig(network.config.num_points, network.config.max_joints, keep_mesh=True)
     stream = EvalStream(split, resolve_datasets(data, split), config, batch_size, seed)

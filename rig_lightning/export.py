@@ -87,7 +87,7 @@ def run_log(ckpt: Path) -> Path | None:
     """The CSV logger's `metrics.csv` of the run a checkpoint belongs to, if there is one: in the
     folder above `checkpoints/`, or in a `version_N/` (the configs: the logger's save_dir/name is
     the run folder) or `<name>/version_N/` below it (the newest)."""
-    run = ckpt.resolve().parent.parent
+    run = run_folder(ckpt.resolve())
     logs = [run / "metrics.csv", *run.glob("version_*/metrics.csv"), *run.glob("*/version_*/metrics.csv")]
     logs = [log for log in logs if log.is_file()]
     return max(logs, key=lambda log: log.stat().st_mtime) if logs else None
@@ -145,8 +145,9 @@ def model_card(
         f"Lightning {checkpoint.get('pytorch-lightning_version', '?')}.",
         "",
         "Use: `rig-lightning rig mesh.obj --model THIS_FOLDER --out rigged/`; in Python, "
-        "`rig_lightning.load_model(THIS_FOLDER)`. Inputs and outputs are in the model input "
-        "frame (bounding box centred, longest side 1; docs/contracts.md).",
+        "`rig_lightning.load_model(THIS_FOLDER)`. The network works in the model input frame "
+        "(bounding box centred, longest side 1; docs/contracts.md); `rig` and `rig_mesh` move a mesh "
+        "there and its rig back to the mesh's own units.",
         "",
         "## Network (config.json)",
         "",

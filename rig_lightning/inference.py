@@ -27,6 +27,7 @@ from rig_lightning.io import blender
 from rig_lightning.io.gltf_writer import top_influences, write_gltf
 from rig_lightning.io.rignet import write_rig_info
 from rig_lightning.model import RigAnything, Skeleton
+from rig_lightning.model_files import ModelError
 from rig_lightning.rig import Rig
 from rig_lightning.viz import figure_to_png, skeleton_figure
 
@@ -48,6 +49,30 @@ class RigOptions:
     min_joints: int = 0
     points: int | None = None  # None: the model's config.num_points
     skin_points: int = 2048  # 0: every vertex through the network; else see `skin_mesh`
+
+
+def check_generation_options(
+    samples: int,
+    temperature: float,
+    pointer_temperature: float | None,
+    max_joints: int,
+    limit: int,
+    min_joints: int = 0,
+) -> None:
+    """Raise ModelError unless samples >= 1, the temperatures >= 0, max_joints >= 1 and
+    0 <= min_joints <= max_joints with min_joints at most the model's `limit` (what `rig`,
+    `rig_mesh` and `evaluate` accept)."""
+    temperatures = [t for t in (temperature, pointer_temperature) if t is not None]
+    if samples < 1 or min(temperatures) < 0:
+        raise ModelError(
+            f"--samples must be at least 1 and --temperature, --pointer_temperature at least 0; got "
+            f"{samples}, {temperature}, {pointer_temperature}"
+        )
+    if max_joints < 1 or not 0 <= min_joints <= max_joints or min_joints > limit:
+        raise ModelError(
+            f"need --max_joints >= 1, 0 <= --min_joints <= --max_joints and --min_joints <= {limit} "
+            f"(the model's limit); got {max_joints} and {min_joints}"
+        )
 
 
 def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -184,9 +209,11 @@ def write_outputs(
     glb = out / f"{name}.glb"  # the FBX is made from it
     write_gltf(glb, vertices, faces, rig, normals=normals)
     if "fbx" in formats:
-        blender.write_fbx(glb, paths["fbx"], fbx_preset)
-        if "glb" not in formats:
-            glb.unlink()
+        try:
+            blender.write_fbx(glb, paths["fbx"], fbx_preset)
+        finally:  # the GLB was only the FBX's source: not left behind when the FBX fails
+            if "glb" not in formats:
+                glb.unlink()
     write_rig_info(paths["rig_txt"], rig)
     shown = vertices[:: max(1, len(vertices) // PREVIEW_VERTICES)]
     figure = skeleton_figure(

@@ -28,7 +28,13 @@ from typing import Literal
 
 import torch
 
-from rig_lightning.inference import RigOptions, generate_skeleton, skin_mesh, write_outputs
+from rig_lightning.inference import (
+    RigOptions,
+    check_generation_options,
+    generate_skeleton,
+    skin_mesh,
+    write_outputs,
+)
 from rig_lightning.io import blender
 from rig_lightning.io.gltf import unique_names
 from rig_lightning.io.mesh import RigFileError, load_mesh
@@ -141,7 +147,7 @@ def rig(
     seed: int = 0,
     temperature: float | None = None,
     pointer_temperature: float | None = None,
-    max_joints: int = 64,
+    max_joints: int | None = None,
     min_joints: int = 0,
     points: int | None = None,
     skin_points: int = 2048,
@@ -162,7 +168,7 @@ def rig(
         temperature: noise scale of the joint diffusion sampler. Default: the model's, else 1.0.
         pointer_temperature: divisor of the joint pointer's logits (0: its most likely point).
             Default: the model's, else the temperature.
-        max_joints: most joints per skeleton (capped at the model's limit).
+        max_joints: most joints per skeleton; default: the model's limit.
         min_joints: fewest joints per skeleton (the stop is not allowed before).
         points: surface samples fed to the network; default: the model's num_points.
         skin_points: N: a mesh of more than N vertices gets weights from the network at N
@@ -176,10 +182,8 @@ def rig(
     """
     from tqdm import tqdm
 
-    if (samples is not None and samples < 1) or (points is not None and points < 1) or skin_points < 0:
-        raise ModelError("--samples and --points must be at least 1, --skin_points at least 0")
-    if any(t is not None and t < 0 for t in (temperature, pointer_temperature)):
-        raise ModelError("--temperature and --pointer_temperature must be at least 0")
+    if (points is not None and points < 1) or skin_points < 0:
+        raise ModelError("--points must be at least 1, --skin_points at least 0")
     if format not in FORMATS or fbx_preset not in blender.FBX_PRESETS:
         raise ModelError(
             f"--format is one of {', '.join(FORMATS)}, --fbx_preset one of {', '.join(blender.FBX_PRESETS)}"
@@ -192,22 +196,25 @@ def rig(
     generation = generation_of(network).overridden(
         temperature, pointer_temperature, samples, RigOptions.samples
     )
-    options = RigOptions(
-        generation.num_samples,
-        seed,
-        generation.temperature,
-        generation.pointer_temperature,
-        max_joints,
-        min_joints,
-        points,
-        skin_points,
-    )
     limit = network.config.max_joints
-    if not 0 <= min_joints <= max_joints or max_joints < 1 or min_joints > limit:
-        raise ModelError(
-            f"need 0 <= --min_joints <= --max_joints, --max_joints >= 1 and --min_joints <= "
-            f"{limit} (the model's limit); got {min_joints} and {max_joints}"
-        )
+    options = RigOptions(
+        samples=generation.num_samples,
+        seed=seed,
+        temperature=generation.temperature,
+        pointer_temperature=generation.pointer_temperature,
+        max_joints=limit if max_joints is None else max_joints,
+        min_joints=min_joints,
+        points=points,
+        skin_points=skin_points,
+    )
+    check_generation_options(
+        options.samples,
+        options.temperature,
+        options.pointer_temperature,
+        options.max_joints,
+        limit,
+        options.min_joints,
+    )
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     paths = find_inputs(inputs, out)

@@ -25,11 +25,19 @@ from torch import nn
 from torchmetrics import MeanMetric
 
 from rig_lightning.metrics import ConnectivityMetrics, SkeletonMetrics, SkinningMetrics, functional
-from rig_lightning.model import RigAnything, RigAnythingConfig
+from rig_lightning.model import RigAnything, RigAnythingConfig, Skeleton
 from rig_lightning.preemption import SIGNALS
 from rig_lightning.viz import figure_to_png, skeleton_figure
 
-NETWORK_INPUTS = ("points", "normals", "joints", "parents", "num_joints", "skin")
+# batch key -> RigAnything.forward argument (the pipeline's "skin" is the GT weights the skinning head is scored on)
+NETWORK_INPUTS = {
+    "points": "points",
+    "normals": "normals",
+    "joints": "joints",
+    "parents": "parents",
+    "num_joints": "num_joints",
+    "skin": "skin_targets",
+}
 STAGES = ("val", "test")
 LOSS_TERMS = ("joint", "pointer", "connect", "skinning")  # the terms RigAnything.forward returns
 # validation scores skinning on the sampled points, `evaluate` on the mesh vertices (docs/metrics.md):
@@ -55,12 +63,16 @@ def warmup_cosine(step: int, warmup_steps: int, total_steps: float, min_lr_ratio
     return min_lr_ratio + (1 - min_lr_ratio) * 0.5 * (1 + math.cos(math.pi * progress))
 
 
+def network_inputs(batch: dict) -> dict[str, torch.Tensor]:
+    """The keyword arguments of `RigAnything.forward` from a pipeline batch."""
+    return {argument: batch[key] for key, argument in NETWORK_INPUTS.items()}
+
+
 def adamw(
     network: nn.Module, lr: float, weight_decay: float, betas: tuple[float, float], fused: bool = True
 ) -> torch.optim.AdamW:
     """AdamW with weight decay on the matrices only. `fused`: torch's one-pass kernel where it
-    has one (CPU, CUDA) instead of a loop per parameter; 0.41 s instead of 0.44 s per `small`
-    training step on 2 CPU cores (results/train_step/train_step_adamw_xeon.txt)."""
+    has one (CPU, CUDA) instead of a loop per parameter, for speed (docs/benchmarks.md)."""
     params = [p for p in network.parameters() if p.requires_grad]
     fused = fused and all(p.device.type in ("cpu", "cuda") for p in params)
     return torch.optim.AdamW(
@@ -160,7 +172,7 @@ class RigLightningModule(L.LightningModule):
 
     def _losses(self, batch: dict) -> dict[str, torch.Tensor]:
         """The network's loss terms and, as ``loss``, their sum weighted by `loss_weights`."""
-        losses = self.network(*(batch[key] for key in NETWORK_INPUTS))
+        losses = self.network(**network_inputs(batch))
         weights = self.hparams.loss_weights or {}
         losses["loss"] = sum(weights.get(k, 1.0) * v for k, v in losses.items() if k != "loss")
         return losses
@@ -276,7 +288,7 @@ class RigLightningModule(L.LightningModule):
         )
         parents = self.network.predict_parents(points, normals, list(gt_joints))
         self.metrics[f"{stage}_connectivity"].update(parents, gt_joints, gt_parents)
-        gt_skeletons = [type(predicted[0])(joints=j, parents=p) for j, p in zip(gt_joints, gt_parents)]
+        gt_skeletons = [Skeleton(joints=j, parents=p) for j, p in zip(gt_joints, gt_parents)]
         weights = self.network.skin_weights(points, normals, gt_skeletons)
         gt_weights = [batch["skin"][i, :, : len(j)] for i, j in enumerate(gt_joints)]
         self.metrics[f"{stage}_skinning"].update(weights, gt_weights)

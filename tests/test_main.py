@@ -64,18 +64,35 @@ def test_the_overview_lists_every_subcommand_on_one_line(capsys):
         assert len(line.split()) > 2, line  # the name and what it does
 
 
+def test_an_unknown_subcommand_is_one_line_naming_the_known_ones(capsys):
+    assert entry.main(["rgi", "mesh.obj"]) == 2
+    assert capsys.readouterr().err == (
+        "rig-lightning: no subcommand 'rgi'; one of fit, validate, test, predict, export, rig, evaluate, addon\n"
+    )
+
+
 @pytest.mark.parametrize(
     ("argv", "message"),
     [
         (["rig", "a.obj"], "the following arguments are required: out"),
         (
-            ["rig", "a.obj", "--out", "o", "--max_joints", "many"],
-            "Parser key \"max_joints\": Expected a <class 'int'>",
+            ["rig", "a.obj", "--out", "o", "--seed", "many"],
+            "Parser key \"seed\": Expected a <class 'int'>",
         ),
         (["export", "--ckpt", "a.ckpt", "--out", "o", "--dtype", "float8"], 'Parser key "dtype"'),
         (
             ["evaluate", "--data", "d", "--out", "o", "--colour", "red"],
             "unrecognized arguments: --colour red",
+        ),
+        (
+            ["evaluate", "--data", "d", "--out", "o", "--batch_size", "0"],
+            "--batch_size must be at least 1, got 0",
+        ),
+        (["evaluate", "--data", "d", "--out", "o", "--max_joints", "0"], "need --max_joints >= 1"),
+        (["rig", "a.obj", "--out", "o", "--samples", "0"], "--samples must be at least 1"),
+        (
+            ["rig", "a.obj", "--out", "o", "--min_joints", "9", "--max_joints", "3"],
+            "0 <= --min_joints <= --max_joints",
         ),
     ],
 )

@@ -13,7 +13,7 @@ import torch
 
 from rig_lightning.cli import cli_main
 from rig_lightning.model import PRESETS
-from rig_lightning.training import NETWORK_INPUTS, RigLightningModule, adamw, batch_seed, warmup_cosine
+from rig_lightning.training import RigLightningModule, adamw, batch_seed, network_inputs, warmup_cosine
 from tests.model.model_helpers import random_batch
 
 
@@ -179,7 +179,7 @@ def test_bf16_mixed_fit_on_cpu_keeps_losses_in_float32(tmp_path, tiny_fit_args):
     assert cli.trainer.precision == "bf16-mixed"
     batch = next(iter(cli.datamodule.train_dataloader()))
     with torch.autocast("cpu", dtype=torch.bfloat16):
-        losses = cli.model.network(*(batch[key] for key in NETWORK_INPUTS))
+        losses = cli.model.network(**network_inputs(batch))
     assert all(v.dtype == torch.float32 for v in losses.values())
     metrics = cli.trainer.callback_metrics
     assert torch.isfinite(metrics["train/loss"]) and torch.isfinite(metrics["val/cd_j2j"])
@@ -215,7 +215,7 @@ def test_loss_weights_scale_their_terms_and_reject_unknown_names():
     batch = random_batch(network.num_points, network.max_joints, [3, 5])
     batch["skin"] = batch.pop("skin_targets")  # the data pipeline's key
     torch.manual_seed(0)  # the same diffusion noise for both evaluations
-    terms = module.network(*(batch[key] for key in NETWORK_INPUTS))
+    terms = module.network(**network_inputs(batch))
     torch.manual_seed(0)
     weighted = module._losses(batch)
     plain_sum = terms["joint"] + terms["pointer"] + terms["connect"] + terms["skinning"]

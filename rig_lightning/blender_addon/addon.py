@@ -90,7 +90,10 @@ def import_rigged(glb: Path, name: str) -> bpy.types.Object:
     # bones towards their child and no display-shape objects, as io.blender.write_fbx imports it
     bpy.ops.import_scene.gltf(filepath=str(glb), bone_heuristic="TEMPERANCE", disable_bone_shape=True)
     new = [obj for obj in bpy.data.objects if obj not in before]
-    (armature,) = [obj for obj in new if obj.type == "ARMATURE"]
+    armatures = [obj for obj in new if obj.type == "ARMATURE"]
+    if len(armatures) != 1:
+        raise job.RigJobError(f"{glb}: holds {len(armatures)} armatures, not one")
+    (armature,) = armatures
     armature.name = armature.data.name = f"{name} rig"
     for obj in new:
         if obj.type == "MESH":

@@ -43,6 +43,6 @@ def addon(out: Path) -> int:
     try:
         print(build_addon_zip(out))
     except (ValueError, OSError) as error:  # a name that is no zip, a place that cannot be written
-        print(error, file=sys.stderr)
+        print(f"rig-lightning addon: {error}", file=sys.stderr)
         return 2
     return 0

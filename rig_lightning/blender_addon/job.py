@@ -57,8 +57,7 @@ def rig_command(
 ) -> list[str]:
     """The `rig-lightning rig` command line for mesh files `inputs`, outputs into folder `out`.
     `samples` 0 and `model` empty leave the choice to rig-lightning (the model's setting, the
-    shipped model). Only options spelled without a word separator are used, so `--max-joints`
-    and `--max_joints` spellings of the command line both work."""
+    shipped model)."""
     command = [executable, "rig", *map(str, inputs), "--out", str(out), "--seed", str(seed)]
     return command + (["--samples", str(samples)] if samples else []) + (["--model", model] if model else [])
 
@@ -86,10 +85,11 @@ class RigJob:
 
     def _read(self) -> None:
         pending = ""
-        for chunk in iter(lambda: self._process.stdout.read1(65536), b""):
-            *parts, pending = _LINE_BREAK.split(pending + chunk.decode(errors="replace"))
-            for part in parts:
-                self._take(part)
+        with self._process.stdout:  # closed at the end: Blender runs many jobs in one process
+            for chunk in iter(lambda: self._process.stdout.read1(65536), b""):
+                *parts, pending = _LINE_BREAK.split(pending + chunk.decode(errors="replace"))
+                for part in parts:
+                    self._take(part)
         self._take(pending)
 
     def _take(self, text: str) -> None:
@@ -128,6 +128,9 @@ class RigJob:
         if not summary.is_file():
             last = self.lines[-1] if self.lines else "no message"
             raise RigJobError(f"rig-lightning failed (exit code {code}): {last}")
-        entries = json.loads(summary.read_text())["inputs"]
-        rigged = {Path(e["input"]): Path(e["outputs"]["glb"]) for e in entries if "error" not in e}
+        try:
+            entries = json.loads(summary.read_text())["inputs"]
+            rigged = {Path(e["input"]): Path(e["outputs"]["glb"]) for e in entries if "error" not in e}
+        except (ValueError, KeyError, TypeError) as error:  # a summary of another version, or cut short
+            raise RigJobError(f"{summary}: not a rig-lightning summary ({error!r})") from None
         return RigResult(rigged, [e["error"] for e in entries if "error" in e])

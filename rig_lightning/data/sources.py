@@ -23,6 +23,8 @@ from urllib.parse import urlparse
 
 from webdataset.shardlists import expand_urls
 
+from rig_lightning.data.streams import DataError
+
 
 def is_local(url: str) -> bool:
     """True for plain file paths; False for `pipe:` commands and URLs with a scheme."""
@@ -46,7 +48,10 @@ def dataset_shards(directory: str | Path, split: str) -> list[str]:
     directory = Path(directory).expanduser()
     index_path = directory / "index.json"
     if index_path.is_file():
-        index = json.loads(index_path.read_text())
+        try:
+            index = json.loads(index_path.read_text())
+        except ValueError as error:  # JSONDecodeError, or bytes that are no text
+            raise DataError(f"{index_path}: not readable JSON ({error})") from None
         names = index.get("splits", {}).get(split, {}).get("shards", [])
         shards = [str(directory / name) for name in names]
         missing = [shard for shard in shards if not os.path.isfile(shard)]

@@ -20,7 +20,7 @@ import multiprocessing
 import random
 import signal
 from collections import Counter
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 
 import numpy as np
 import webdataset as wds
@@ -58,13 +58,24 @@ class SkipLog:
         self.max_consecutive = max_consecutive
         self.pending: Counter = Counter()
         self.consecutive = 0
-        self.current_url = "?"
 
-    def track(self, urls: Iterator[str]) -> Iterator[dict]:
-        """Shard dicts for `tarfile_samples`, remembering which shard is being read."""
-        for url in urls:
-            self.current_url = url
-            yield {"url": url}
+    def shards(self, urls: Iterator[str], report: bool = True) -> tuple[Iterator[dict], Callable]:
+        """Shard dicts for `tarfile_samples` and its error handler, which names the shard being
+        read: one pair per dataset, so a mixed stream names the right one. `report` False: the
+        handler only skips (another worker reports that shard)."""
+        current = ["?"]
+
+        def tracked() -> Iterator[dict]:
+            for url in urls:
+                current[0] = url
+                yield {"url": url}
+
+        def handler(error: Exception) -> bool:
+            if report:
+                self._skip("bad_shards", f"unreadable shard {current[0]} ({type(error).__name__}: {error})")
+            return True
+
+        return tracked(), handler
 
     def _skip(self, reason: str, message: str) -> None:
         self.pending[f"{self.split}/{reason}"] += 1
@@ -72,11 +83,6 @@ class SkipLog:
         log.warning("%s data: skipping %s", self.split, message)
         if self.consecutive >= self.max_consecutive:
             raise DataError(f"{self.split} data: {self.consecutive} skips in a row, last: {message}")
-
-    def shard_error(self, error: Exception) -> bool:
-        """WebDataset handler for errors while opening or reading a shard: log, count, go on."""
-        self._skip("bad_shards", f"unreadable shard {self.current_url} ({type(error).__name__}: {error})")
-        return True
 
     def sample_error(self, sample: dict, reason: str, error: Exception) -> None:
         key, url = sample.get("__key__", "?"), sample.get("__url__", "?")
@@ -216,9 +222,8 @@ class TrainStream(_Stream):
         sources = []
         for urls, source_seed in zip(self.datasets, seeds):
             shard_rng = random.Random(int(source_seed))
-            samples = tarfile_samples(
-                self.skips.track(self._shards(urls, shard_rng)), handler=self.skips.shard_error
-            )
+            shards, handler = self.skips.shards(self._shards(urls, shard_rng))
+            samples = tarfile_samples(shards, handler=handler)
             if self.shuffle_buffer > 1:
                 samples = wds.shuffle(self.shuffle_buffer, self.shuffle_buffer, rng=shard_rng)(samples)
             sources.append(iter(samples))
@@ -265,8 +270,8 @@ class EvalStream(_Stream):
     def __iter__(self) -> Iterator[dict]:
         urls, count, index = self._share()
         # a shard that several workers read is reported by the first of them only
-        handler = self.skips.shard_error if index == 0 else (lambda error: True)
-        samples = tarfile_samples(self.skips.track(iter(urls)), handler=handler)
+        shards, handler = self.skips.shards(iter(urls), report=index == 0)
+        samples = tarfile_samples(shards, handler=handler)
         mine = (sample for position, sample in enumerate(samples) if position % count == index)
         examples = self._examples(mine, lambda key: key_generator(self.seed, key))
         # A batch is sent only once the next one has started (or the stream has ended), so the

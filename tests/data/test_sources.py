@@ -4,7 +4,7 @@ import json
 
 import pytest
 
-from rig_lightning.data import RigDataModule
+from rig_lightning.data import DataError, RigDataModule
 from rig_lightning.data.sources import resolve_datasets, resolve_urls
 
 from .data_assets import fake_trainer
@@ -52,6 +52,9 @@ def test_empty_split_and_stale_index_fail(tmp_path):
     index = {"splits": {"val": {"num_samples": 3, "shards": ["val-000000.tar"]}}}
     (tmp_path / "index.json").write_text(json.dumps(index))
     with pytest.raises(FileNotFoundError, match="missing shards"):
+        resolve_urls(str(tmp_path), "val")
+    (tmp_path / "index.json").write_text('{"splits": {"val": ')  # a run cut short while writing it
+    with pytest.raises(DataError, match=r"index.json: not readable JSON \(Expecting value"):
         resolve_urls(str(tmp_path), "val")
 
 

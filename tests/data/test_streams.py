@@ -252,3 +252,21 @@ def test_an_empty_batch_has_the_layout_of_a_real_one(dataset):
     for name, tensor in real.items():
         if name != "__key__":
             assert empty[name].shape == (0, *tensor.shape[1:]) and empty[name].dtype == tensor.dtype, name
+
+
+def test_a_bad_shard_of_a_mixed_stream_is_named_by_its_own_dataset(tmp_path, caplog):
+    """Each mixed dataset reads its shards in turn; an error part-way through one names that
+    shard, not the one another dataset opened meanwhile."""
+    cut, whole = tmp_path / "cut", tmp_path / "whole"
+    for folder in (cut, whole):
+        folder.mkdir()
+        write_shard(folder / "train-000000.tar", [encode_sample(chain_asset(index)) for index in range(6)])
+    shard = cut / "train-000000.tar"
+    shard.write_bytes(shard.read_bytes()[: shard.stat().st_size // 2 + 700])  # cut short inside a member
+    module = module_for_rank(
+        0, 1, train=[str(cut), str(whole)], train_weights=[0.5, 0.5], batches_per_epoch=4, num_workers=0
+    )
+    with caplog.at_level(logging.WARNING):
+        batches(module, module.train_dataloader())
+    named = [line for line in caplog.text.splitlines() if "unreadable shard" in line]
+    assert named and all(str(shard) in line for line in named), named
