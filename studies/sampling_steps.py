@@ -1,6 +1,6 @@
 """Skeleton quality and joint-head time against the number of diffusion sampling steps.
 
-    python studies/sampling_steps.py [--model shipped|DIR|X.ckpt] [--data "data/results_test/*.tar"]
+    python studies/sampling_steps.py [--model shipped|DIR|X.ckpt] [--data "data/synthetic_test/*.tar"]
                                      [--steps 50 25 20 10] [--samples 1] [--seed 0]
 
 `sampling_steps` only sets how many respaced steps the ancestral sampler takes (the weights
@@ -73,7 +73,7 @@ def score(model: RigAnything, data: str, samples: int, seed: int) -> dict[str, f
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--model", default="shipped", help="shipped, a model folder or a .ckpt")
-    parser.add_argument("--data", default="data/results_test/*.tar")
+    parser.add_argument("--data", default="data/synthetic_test/*.tar")
     parser.add_argument("--steps", type=int, nargs="+", default=[50, 25, 20, 10])
     parser.add_argument("--samples", type=int, default=1)
     parser.add_argument("--seed", type=int, default=0)
