@@ -1,4 +1,4 @@
-"""`rig-data`: make and inspect training shards (synth, convert, packages, stats)."""
+"""`rig-data`: make and inspect training shards (synth, convert, packages, stats, pose)."""
 
 from __future__ import annotations
 
@@ -63,6 +63,22 @@ def stats(shards: str, out: Path) -> int:
     return 0
 
 
+def pose(source: Path, out: Path, seed: int = 0, max_angle: float = 45.0) -> int:
+    """A posed copy of a dataset folder (the paper's pose augmentation on the mesh vertices),
+    for scoring on posed shapes; same splits and shard size."""
+    from data_tools.pose import PoseError, run_pose
+
+    try:
+        result = run_pose(source, out, seed=seed, max_angle=max_angle)
+    except PoseError as error:
+        print(error, file=sys.stderr)
+        return 2
+    print(f"posed {result['num_posed']} of {result['num_listed']} samples into {out} ({result['splits']})")
+    if result["skipped"]:
+        print(f"skipped {len(result['skipped'])} broken (named above)", file=sys.stderr)
+    return 0 if result["num_posed"] else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="rig-data", description=__doc__)
     commands = parser.add_subparsers(dest="command", required=True)
@@ -98,6 +114,15 @@ def build_parser() -> argparse.ArgumentParser:
     command.add_argument("shards", metavar="SHARDS", help="a WebDataset URL: path, brace pattern or pipe:")
     command.add_argument("--out", type=Path, required=True)
     command.set_defaults(run=stats)
+
+    command = commands.add_parser("pose", help=pose.__doc__)
+    command.add_argument("source", type=Path, metavar="IN", help="a dataset folder with index.json")
+    command.add_argument("--out", type=Path, required=True)
+    command.add_argument("--seed", type=int, default=0)
+    command.add_argument(
+        "--max-angle", dest="max_angle", type=float, default=45.0, help="degrees per joint (the paper's 45)"
+    )
+    command.set_defaults(run=pose)
     return parser
 
 
