@@ -134,7 +134,7 @@ def run_pose(source: Path, out: Path, seed: int = 0, max_angle: float = 45.0) ->
         raise PoseError(f"{out}: the copy must go to another folder than its input")
     shards, total = listed_shards(source)
     # the largest input shard: a DatasetWriter of that size lays the samples out as the input
-    shard_size = max(samples_in(shard) for names in shards.values() for shard in names) or 1
+    shard_size = max((samples_in(shard) for names in shards.values() for shard in names), default=0) or 1
     problems: list[str] = []
 
     def skip(problem: str) -> None:
