@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -27,19 +26,9 @@ def test_the_shipped_model_is_the_small_preset_within_the_size_limit():
     assert folder is not None, "rig_lightning/assets/model is missing: rig has no default model"
     assert sum(path.stat().st_size for path in folder.iterdir()) <= SHIPPED_LIMIT_BYTES
     model = load_model(folder)
-    # trained before the joint pointer (and its joint scale), the narrower network of 128 points
-    # and the noisy prefix became part of the preset (docs/learning_speed.md)
-    assert model.config == replace(
-        PRESETS["small"],
-        num_points=256,
-        width=256,
-        mlp_hidden=1024,
-        fuse_hidden=512,
-        joint_pointer=False,
-        joint_scale=4.0,
-        prefix_noise=0.0,
-    )
-    assert "## Validation metrics" in (folder / "README.md").read_text()  # the model card came with it
+    assert model.config == PRESETS["small"]  # the campaign's network (configs/campaign.yaml)
+    card = (folder / "README.md").read_text()
+    assert "## Validation metrics" in card and "## Training campaign" in card  # how it was trained, on what
 
 
 def test_the_shipped_model_rigs_an_unseen_creature_into_a_valid_tree(tmp_path):
