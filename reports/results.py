@@ -27,6 +27,7 @@ model as `rig` rigs them (`rig_lightning.rig_mesh`), beside their ground truth.
 from __future__ import annotations
 
 import argparse
+import csv
 import dataclasses
 import hashlib
 import importlib.util
@@ -56,6 +57,7 @@ ROOT = Path(__file__).resolve().parent.parent
 SYNTHETIC = ROOT / "data" / "synthetic_test"
 SYNTHETIC_SHAPES, SYNTHETIC_SEED = 200, 99
 REAL = ROOT / "data" / "real"
+CURVE = ROOT / "results" / "campaign" / "small.csv"
 SCORES = ROOT / "results" / "report" / "scores.json"
 DOC = ROOT / "docs" / "RESULTS.md"
 GALLERY = ROOT / "docs" / "images" / "results_real_gallery.png"
@@ -170,6 +172,12 @@ def pool(categories: dict) -> dict:
     return {"shapes": sum(e["shapes"] for e in entries), "skin_shapes": sum(skin), "methods": out}
 
 
+def read_curve(path: Path) -> list[dict[str, float]]:
+    """The rows of a `benchmarks/learning_curve.py` CSV as floats (empty cells left out)."""
+    with path.open(newline="") as file:
+        return [{k: float(v) for k, v in row.items() if v != ""} for row in csv.DictReader(file)]
+
+
 def write_report(args) -> None:
     """docs/RESULTS.md and the gallery of real meshes, from `args.scores`."""
     path = Path(args.scores)
@@ -183,7 +191,10 @@ def write_report(args) -> None:
         else []
     )
     doc = Path(args.doc)
-    doc.write_text(results_markdown(scores, os.path.relpath(gallery, doc.parent) if shown else None, shown))
+    curve = read_curve(Path(args.curve)) if Path(args.curve).is_file() else None
+    doc.write_text(
+        results_markdown(scores, os.path.relpath(gallery, doc.parent) if shown else None, shown, curve)
+    )
     print(f"report -> {doc}")
 
 
@@ -330,6 +341,9 @@ def main(argv: list[str] | None = None) -> None:
             "--scores", default=str(SCORES), help="the scores file evaluate writes, report reads"
         )
         command.add_argument("--doc", default=str(DOC), help="the report written")
+        command.add_argument(
+            "--curve", default=str(CURVE), help="the shipped model's validation curve (learning_curve.py CSV)"
+        )
         command.add_argument("--gallery", default=str(GALLERY), help="the gallery picture drawn")
         command.add_argument(
             "--model", default=None, help="an exported model folder or a .ckpt (default: shipped)"

@@ -18,6 +18,7 @@ TARGETS = (
     ("connectivity_accuracy", "connectivity accuracy (GT joints)", True, {"synthetic": 0.95}),
     ("skin_avg_l1", "skinning avg L1 (GT skeleton)", False, {"synthetic": 0.40, "real": 0.60}),
 )
+IOU_TARGET = next(targets["synthetic"] for key, _, _, targets in TARGETS if key == "iou")
 COLUMNS = (
     ("iou", "IoU"),
     ("precision", "prec."),
@@ -87,6 +88,58 @@ def target_rows(sets: dict) -> list[list[str]]:
             ]
         rows.append(cells)
     return rows
+
+
+def curve_trend(curve: list[dict], metric: str, rows: int = 2) -> tuple[float, float, float] | None:
+    """A validation curve's trend in `metric` (`benchmarks/learning_curve.py`'s CSV rows, as
+    floats): the mean of its last `rows` rows, the mean of the `rows` before, and the change per
+    training hour between the two; None without enough rows."""
+    if len(curve) < 2 * rows:
+        return None
+    before, last = curve[-2 * rows : -rows], curve[-rows:]
+    mean = [sum(r[metric] for r in part) / rows for part in (before, last)]
+    hours = (sum(r["minutes"] for r in last) - sum(r["minutes"] for r in before)) / rows / 60
+    return mean[0], mean[1], (mean[1] - mean[0]) / hours
+
+
+def missed_section(sets: dict, curve: list[dict] | None) -> list[str]:
+    """The targets the model misses, by how much, and what the training curve says of more hours."""
+    missed = []
+    for key, label, higher, targets in TARGETS:
+        for name, target in targets.items():
+            value = sets.get(name, {}).get("all", {}).get("methods", {}).get("model", {}).get(key)
+            if value is not None and _met(value, target, higher) == "no":
+                missed.append(
+                    f"- {label}, {name}: {value:.3f} against {target} (short by {abs(value - target):.3f})"
+                )
+    if not missed:
+        return []
+    lines = ["## Where targets are missed", "", *missed, ""]
+    trends = {metric: curve_trend(curve or [], f"val/{metric}") for metric in ("iou", "cd_j2j")}
+    if all(trends.values()):
+        (iou_before, iou_last, iou_rate), (cd_before, cd_last, cd_rate) = trends["iou"], trends["cd_j2j"]
+        last = curve[-1]
+        if iou_last >= IOU_TARGET:
+            outlook = "Validation already reaches the synthetic IoU target: the gap is the test sets' own."
+        elif iou_rate <= 0:
+            outlook = "The curve is flat: more hours at this rate would not reach the synthetic IoU target."
+        else:
+            outlook = (
+                f"At that rate the synthetic IoU target would need about {(IOU_TARGET - iou_last) / iou_rate:.1f} "
+                "more training hours on validation; the rate came as the learning rate decayed, so it will not "
+                "simply hold, and the test sets score lower than validation (more varied shapes, other "
+                "sources): a lower bound."
+            )
+        lines += [
+            f"The training curve (results/campaign/small.csv: validation shapes of the training seed, "
+            f"{last['step']:,.0f} steps, {last['minutes'] / 60:.2f} training hours): the mean of its last 2 rows "
+            f"against the 2 before, IoU {iou_before:.3f} -> {iou_last:.3f} ({iou_rate:+.3f} per training hour), "
+            f"CD-J2J {cd_before:.4f} -> {cd_last:.4f} ({cd_rate:+.4f} per hour), the learning rate "
+            f"{last['lr']:.2g} at the last row. {outlook} What was tried, stretch by stretch: "
+            "results/campaign/README.md.",
+            "",
+        ]
+    return lines
 
 
 def baseline_rows(sets: dict) -> list[list[str]]:
@@ -203,8 +256,10 @@ def set_section(name: str, data: dict) -> list[str]:
     ]
 
 
-def results_markdown(scores: dict, gallery: str | None, gallery_titles: list[str]) -> str:
-    """The whole report."""
+def results_markdown(
+    scores: dict, gallery: str | None, gallery_titles: list[str], curve: list[dict] | None = None
+) -> str:
+    """The whole report; `curve`: the shipped model's validation curve (CSV rows as floats)."""
     source = scores["provenance"]
     sets = scores["sets"]
     model = source["model"]
@@ -270,6 +325,7 @@ def results_markdown(scores: dict, gallery: str | None, gallery_titles: list[str
             baseline_rows(sets),
         ),
         "",
+        *missed_section(sets, curve),
     ]
     for name, data in sets.items():
         lines += set_section(name, data)

@@ -14,6 +14,8 @@ from tests.reports.report_data import write_bars
 REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO / "reports"))  # the report's scripts import their siblings
 try:
+    import results_markdown
+
     import results
 finally:
     sys.path.remove(str(REPO / "reports"))
@@ -85,3 +87,22 @@ def test_the_report_prints_the_numbers_of_the_scores_file(report):
     assert (
         report / "gallery.png"
     ).stat().st_size > 0 and "![real meshes rigged by the model](gallery.png)" in doc
+
+
+def test_missed_targets_say_by_how_much_and_the_curves_rate_per_hour():
+    # IoU 0.4, 0.5 at 0 and 60 minutes, 0.6, 0.7 at 120 and 180: means 0.45 -> 0.65 two hours apart
+    curve = [
+        {"minutes": 60.0 * i, "step": 1000.0 * i, "lr": 1e-4, "val/iou": 0.4 + 0.1 * i, "val/cd_j2j": 0.05}
+        for i in range(4)
+    ]
+    assert results_markdown.curve_trend(curve, "val/iou") == pytest.approx((0.45, 0.65, 0.1))
+    sets = {"synthetic": {"all": {"methods": {"model": {"iou": 0.70, "cd_j2j": 0.030}}}}}
+    text = "\n".join(results_markdown.missed_section(sets, curve))
+    assert "- joint IoU, synthetic: 0.700 against 0.75 (short by 0.050)" in text
+    assert "CD-J2J, synthetic" not in text  # 0.030 meets its target of 0.035
+    assert "IoU 0.450 -> 0.650 (+0.100 per training hour)" in text
+    assert "would need about 1.0 more training hours" in text  # (0.75 - 0.65) / 0.1
+    assert (
+        results_markdown.missed_section({"synthetic": {"all": {"methods": {"model": {"iou": 0.8}}}}}, curve)
+        == []
+    )
