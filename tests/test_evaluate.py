@@ -110,7 +110,7 @@ def test_evaluate_equals_the_functional_metrics(tiny_model_dir, synthetic_shards
         "skin_precision",
         "skin_recall",
         "skin_avg_l1",
-    ):  # INTERFACE.md's keys
+    ):  # the keys docs/downstream.md lists for metrics.json
         assert key in report
     assert report["settings"]["split"] == "test" and report["skipped"] == {}
     assert report["settings"]["sampling_steps"] == 5  # the tiny model of conftest.py

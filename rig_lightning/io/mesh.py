@@ -20,7 +20,7 @@ import numpy as np
 from rig_lightning.rig import WEIGHT_SUM_TOLERANCE, Rig
 
 # Rows of skin weights summing to 1 within this are renormalised (and a note says so); rows
-# further off are an error. 0.01 is also the tolerance of the skinning metrics (METRICS.md), and
+# further off are an error. 0.01 is also the tolerance of the skinning metrics (docs/metrics.md), and
 # covers the rounding of weights printed with few digits or quantised to bytes.
 RENORMALIZE_TOLERANCE = 0.01
 

@@ -14,7 +14,7 @@ class ShapeAverage(Metric):
 
     Every state is a 0-d tensor reduced by ``sum``, so syncing is one all-reduce per state and
     works on gloo even for a rank that never called ``update`` (a list state would not: see
-    NOTES.md). Sums are float64 so that the order of accumulation (per rank, then across ranks)
+    docs/metrics.md). Sums are float64 so that the order of accumulation (per rank, then across ranks)
     changes the result only at rounding level. Subclasses name their scores in ``score_names``.
     """
 

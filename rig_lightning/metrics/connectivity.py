@@ -11,7 +11,7 @@ from rig_lightning.metrics._base import ShapeAverage, check_batch
 
 
 class ConnectivityMetrics(ShapeAverage):
-    """RigNet's connectivity metrics (METRICS.md), averaged over shapes.
+    """RigNet's connectivity metrics (docs/metrics.md), averaged over shapes.
 
     The joints are the GT joints; only the parents are predicted. ``compute()`` returns a dict of
     floats: ``connectivity_accuracy`` (Class. Acc.), ``connectivity_cd_b2b``,

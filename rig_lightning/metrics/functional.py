@@ -11,7 +11,7 @@ Conventions shared by every function:
   Joints are ``[K, 3]``; ``parents[k]`` is the index of joint ``k``'s parent, ``-1`` for a root.
 - Distances are in the caller's frame. Measure in the metric frame (longest side of the mesh's
   axis-aligned bounding box is 1), where the bone sampling step of 0.005 is meant.
-- A chamfer distance involving a skeleton with no joint is ``nan`` (undefined: METRICS.md counts
+- A chamfer distance involving a skeleton with no joint is ``nan`` (undefined: docs/metrics.md counts
   such a prediction as invalid and leaves it out of the averages); a ratio ``0 / 0`` is ``0.0``.
 """
 
@@ -44,7 +44,7 @@ __all__ = [
     "tree_edit_distance",
 ]
 
-#: Spacing of the points sampled along each bone (METRICS.md ``sample_bone``), metric frame.
+#: Spacing of the points sampled along each bone (docs/metrics.md ``sample_bone``), metric frame.
 BONE_STEP = 0.005
 
 

@@ -11,7 +11,7 @@ from rig_lightning.metrics._base import ShapeAverage, check_batch
 
 
 class SkeletonMetrics(ShapeAverage):
-    """RigNet's skeleton metrics (METRICS.md), averaged over shapes.
+    """RigNet's skeleton metrics (docs/metrics.md), averaged over shapes.
 
     ``compute()`` returns a dict of floats: ``iou``, ``precision``, ``recall``, ``cd_j2j``,
     ``cd_j2b``, ``cd_b2b``, ``edit_distance`` (means over the valid shapes), ``num_shapes`` (all

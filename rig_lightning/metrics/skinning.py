@@ -12,7 +12,7 @@ from rig_lightning.metrics._base import ShapeAverage, check_batch
 
 
 class SkinningMetrics(ShapeAverage):
-    """RigNet's skinning metrics (METRICS.md), averaged over shapes.
+    """RigNet's skinning metrics (docs/metrics.md), averaged over shapes.
 
     ``compute()`` returns a dict of floats: ``skin_precision``, ``skin_recall``, ``skin_avg_l1``,
     ``skin_max_l1`` and ``num_shapes``. ``rel_threshold`` is the sparsifier factor (RigNet: 0.5):
