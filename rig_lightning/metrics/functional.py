@@ -44,7 +44,7 @@ __all__ = [
     "tree_edit_distance",
 ]
 
-#: Spacing of the points sampled along each bone (docs/metrics.md ``sample_bone``), metric frame.
+#: Spacing of the points sampled along each bone (docs/metrics.md ``sample_skeleton``), metric frame.
 BONE_STEP = 0.005
 
 
