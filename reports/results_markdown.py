@@ -305,8 +305,9 @@ def results_markdown(
         "by a random tree (each joint's parent drawn among the joints before it); its connectivity column is "
         "that random tree over the GT joints. The *minimum spanning tree* joins the GT joints by least total "
         "bone length, rooted at the GT root. *Nearest bone* gives each vertex weight 1 on the joint of its "
-        "nearest bone segment (the rule the synthetic ground truth is blended from, so a strong baseline "
-        "there). *Bone heat* is Blender's automatic weights (`parent_set(type='ARMATURE_AUTO')`, "
+        "nearest bone segment (the synthetic ground truth blends the nearest bones too, but only among the "
+        "joints of each vertex's own body part, data_tools/synth/skinning.py, which this baseline does not "
+        "know: a limb beside another body part may take that part's joint). *Bone heat* is Blender's automatic weights (`parent_set(type='ARMATURE_AUTO')`, "
         f"{source.get('bone_heat') or 'bpy not installed'}) on the GT skeleton, one Blender bone per GT bone plus "
         "one past each leaf joint; vertices it leaves unweighted count as wholly wrong (L1 1) and are listed "
         "below.",
