@@ -16,11 +16,11 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from rig_lightning.inference import RigOptions, check_generation_options, generate_skeleton, skin_mesh
+from rig_lightning.inference import RigOptions, generate_skeleton, generation_options, skin_mesh
 from rig_lightning.io.mesh import check_mesh
 from rig_lightning.model import RigAnything
-from rig_lightning.model_files import generation_of, resolve_model_path
 from rig_lightning.model_files import load_model as load_model_file
+from rig_lightning.model_files import resolve_model_path
 from rig_lightning.rig import Frame
 
 
@@ -70,19 +70,11 @@ def rig_mesh(
     faces = np.asarray(faces, np.int64)
     check_mesh(vertices, faces, "mesh")
     network = model if isinstance(model, RigAnything) else load_model(model)
-    generation = generation_of(network).overridden(
-        temperature, pointer_temperature, samples, RigOptions.samples
-    )
-    limit = network.config.max_joints
     options = RigOptions(
-        samples=generation.num_samples,
         seed=seed,
-        temperature=generation.temperature,
-        pointer_temperature=generation.pointer_temperature,
-        max_joints=limit if max_joints is None else max_joints,
-    )
-    check_generation_options(
-        options.samples, options.temperature, options.pointer_temperature, options.max_joints, limit
+        **generation_options(
+            network, samples, temperature, pointer_temperature, max_joints, RigOptions.samples
+        ),
     )
     frame = Frame.of(vertices)
     unit = frame.to_unit(vertices)

@@ -30,10 +30,10 @@ import torch
 from torchmetrics import MeanMetric
 
 from rig_lightning.data import DataError, EvalStream, ExampleConfig, resolve_datasets
-from rig_lightning.inference import check_generation_options, skin_vertices, vertex_normals
+from rig_lightning.inference import generation_options, skin_vertices, vertex_normals
 from rig_lightning.metrics import ConnectivityMetrics, SkeletonMetrics, SkinningMetrics
 from rig_lightning.model import RigAnything, Skeleton
-from rig_lightning.model_files import ModelError, generation_of, load_model, resolve_model_path
+from rig_lightning.model_files import ModelError, load_model, resolve_model_path
 from rig_lightning.training import unpad
 from rig_lightning.viz import figure_to_png, skeleton_figure
 
@@ -237,20 +237,17 @@ def evaluate(
         raise ModelError(f"--batch_size must be at least 1, got {batch_size}")
     model_path = resolve_model_path(model)
     network = load_model(model_path)
-    generation = generation_of(network).overridden(
-        temperature, pointer_temperature, samples, EvalOptions.samples
-    )
-    limit = network.config.max_joints
     options = EvalOptions(
-        samples=generation.num_samples,
         seed=seed,
-        temperature=generation.temperature,
-        pointer_temperature=generation.pointer_temperature,
-        max_joints=limit if max_joints is None else max_joints,
         skin_threshold=skin_threshold,
-    )
-    check_generation_options(
-        options.samples, options.temperature, options.pointer_temperature, options.max_joints, limit
+        **generation_options(
+            network,
+            samples,
+            temperature,
+            pointer_temperature,
+            max_joints,
+            default_samples=EvalOptions.samples,
+        ),
     )
     config = ExampleConfig(network.config.num_points, network.config.max_joints, keep_mesh=True)
     stream = EvalStream(split, resolve_datasets(data, split), config, batch_size, seed)

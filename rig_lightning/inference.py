@@ -27,7 +27,7 @@ from rig_lightning.io import blender
 from rig_lightning.io.gltf_writer import top_influences, write_gltf
 from rig_lightning.io.rignet import write_rig_info
 from rig_lightning.model import RigAnything, Skeleton
-from rig_lightning.model_files import ModelError
+from rig_lightning.model_files import ModelError, generation_of
 from rig_lightning.rig import Rig
 from rig_lightning.viz import figure_to_png, skeleton_figure
 
@@ -51,28 +51,40 @@ class RigOptions:
     skin_points: int = 2048  # 0: every vertex through the network; else see `skin_mesh`
 
 
-def check_generation_options(
-    samples: int,
-    temperature: float,
+def generation_options(
+    network: RigAnything,
+    samples: int | None,
+    temperature: float | None,
     pointer_temperature: float | None,
-    max_joints: int,
-    limit: int,
+    max_joints: int | None,
+    default_samples: int,
     min_joints: int = 0,
-) -> None:
-    """Raise ModelError unless samples >= 1, the temperatures >= 0, max_joints >= 1 and
-    0 <= min_joints <= max_joints with min_joints at most the model's `limit` (what `rig`,
-    `rig_mesh` and `evaluate` accept)."""
-    temperatures = [t for t in (temperature, pointer_temperature) if t is not None]
-    if samples < 1 or min(temperatures) < 0:
+) -> dict:
+    """The generation fields of `RigOptions` / `EvalOptions`: each argument that is None taken
+    from the model's generation settings (`default_samples` where they name no count;
+    `max_joints` None: the model's limit). Raises ModelError unless samples >= 1, the
+    temperatures >= 0, max_joints >= 1 and 0 <= min_joints <= max_joints with min_joints at most
+    the model's limit (what `rig`, `rig_mesh` and `evaluate` accept)."""
+    generation = generation_of(network).overridden(temperature, pointer_temperature, samples, default_samples)
+    limit = network.config.max_joints
+    max_joints = limit if max_joints is None else max_joints
+    temperatures = [t for t in (generation.temperature, generation.pointer_temperature) if t is not None]
+    if generation.num_samples < 1 or min(temperatures) < 0:
         raise ModelError(
             f"--samples must be at least 1 and --temperature, --pointer_temperature at least 0; got "
-            f"{samples}, {temperature}, {pointer_temperature}"
+            f"{generation.num_samples}, {generation.temperature}, {generation.pointer_temperature}"
         )
     if max_joints < 1 or not 0 <= min_joints <= max_joints or min_joints > limit:
         raise ModelError(
             f"need --max_joints >= 1, 0 <= --min_joints <= --max_joints and --min_joints <= {limit} "
             f"(the model's limit); got {max_joints} and {min_joints}"
         )
+    return {
+        "samples": generation.num_samples,
+        "temperature": generation.temperature,
+        "pointer_temperature": generation.pointer_temperature,
+        "max_joints": max_joints,
+    }
 
 
 def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:

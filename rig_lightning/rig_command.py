@@ -30,8 +30,8 @@ import torch
 
 from rig_lightning.inference import (
     RigOptions,
-    check_generation_options,
     generate_skeleton,
+    generation_options,
     skin_mesh,
     write_outputs,
 )
@@ -39,7 +39,7 @@ from rig_lightning.io import blender
 from rig_lightning.io.gltf import unique_names
 from rig_lightning.io.mesh import RigFileError, load_mesh
 from rig_lightning.model import RigAnything
-from rig_lightning.model_files import ModelError, generation_of, load_model, resolve_model_path
+from rig_lightning.model_files import ModelError, load_model, resolve_model_path
 from rig_lightning.rig import Frame, Rig, RigError
 
 MESH_SUFFIXES = (".obj", ".glb", ".gltf", ".ply", ".stl", ".off")
@@ -193,27 +193,14 @@ def rig(
         raise ModelError(f"--format {format} writes FBX through Blender, which needs bpy: {blender.INSTALL}")
     model_path = resolve_model_path(model)
     network = load_model(model_path)
-    generation = generation_of(network).overridden(
-        temperature, pointer_temperature, samples, RigOptions.samples
-    )
-    limit = network.config.max_joints
     options = RigOptions(
-        samples=generation.num_samples,
         seed=seed,
-        temperature=generation.temperature,
-        pointer_temperature=generation.pointer_temperature,
-        max_joints=limit if max_joints is None else max_joints,
         min_joints=min_joints,
         points=points,
         skin_points=skin_points,
-    )
-    check_generation_options(
-        options.samples,
-        options.temperature,
-        options.pointer_temperature,
-        options.max_joints,
-        limit,
-        options.min_joints,
+        **generation_options(
+            network, samples, temperature, pointer_temperature, max_joints, RigOptions.samples, min_joints
+        ),
     )
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
