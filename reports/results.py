@@ -42,6 +42,8 @@ from datetime import datetime, timezone
 from pathlib import Path
 
 import torch
+from ablations import SCORES as ABLATION_SCORES
+from ablations import ablation_section
 from baselines import score_baselines
 from categories import pooled, split_by_category
 from results_markdown import results_markdown
@@ -192,8 +194,10 @@ def write_report(args) -> None:
     )
     doc = Path(args.doc)
     curve = read_curve(Path(args.curve)) if Path(args.curve).is_file() else None
+    ablations = Path(args.ablations)
+    extra = ablation_section(json.loads(ablations.read_text())) if ablations.is_file() else []
     doc.write_text(
-        results_markdown(scores, os.path.relpath(gallery, doc.parent) if shown else None, shown, curve)
+        results_markdown(scores, os.path.relpath(gallery, doc.parent) if shown else None, shown, curve, extra)
     )
     print(f"report -> {doc}")
 
@@ -345,6 +349,11 @@ def main(argv: list[str] | None = None) -> None:
             "--curve", default=str(CURVE), help="the shipped model's validation curve (learning_curve.py CSV)"
         )
         command.add_argument("--gallery", default=str(GALLERY), help="the gallery picture drawn")
+        command.add_argument(
+            "--ablations",
+            default=str(ABLATION_SCORES),
+            help="the ablations' scores (reports/ablations.py evaluate), a section of the report if present",
+        )
         command.add_argument(
             "--model", default=None, help="an exported model folder or a .ckpt (default: shipped)"
         )

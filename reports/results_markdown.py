@@ -257,9 +257,14 @@ def set_section(name: str, data: dict) -> list[str]:
 
 
 def results_markdown(
-    scores: dict, gallery: str | None, gallery_titles: list[str], curve: list[dict] | None = None
+    scores: dict,
+    gallery: str | None,
+    gallery_titles: list[str],
+    curve: list[dict] | None = None,
+    sections: list[str] = (),
 ) -> str:
-    """The whole report; `curve`: the shipped model's validation curve (CSV rows as floats)."""
+    """The whole report; `curve`: the shipped model's validation curve (CSV rows as floats);
+    `sections`: markdown lines placed after the targets (the ablations)."""
     source = scores["provenance"]
     sets = scores["sets"]
     model = source["model"]
@@ -327,6 +332,7 @@ def results_markdown(
         ),
         "",
         *missed_section(sets, curve),
+        *sections,
     ]
     for name, data in sets.items():
         lines += set_section(name, data)
