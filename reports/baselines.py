@@ -11,8 +11,14 @@ scores a model: the same examples (its evaluation stream, same seed) and the sam
   rooted at the GT root, a rule that needs no learning.
 - Skinning, nearest bone: every vertex wholly to the joint that moves its nearest bone (a joint
   moves the bones to its children; a leaf stands for itself as a point), by Euclidean distance to
-  the bone segments. The synthetic generator blends its own ground truth from this distance
-  (`data_tools.synth.skinning`), so there it is a strong baseline: what it misses are the blends.
+  the bone segments. The synthetic generator (`data_tools.synth.skinning`) blends its ground truth
+  from these distances softly, over every bone about as near as the nearest (its temperature is a
+  third of the limb's radius), so no one-hot rule scores well there. On 2 shapes per synthetic
+  category (`skin_baseline_check.py`'s default run) the one-hot of the GT's own heaviest joint
+  scores skin avg L1 0.81 (the largest GT weight averages 0.60; 0.37 on serpents, 1 on the rigid
+  articulated objects) and nearest bone 0.95. Nearest bone picks that heaviest joint on 81% of the
+  vertices, a child of it on 14% (near a joint, where the GT splits almost evenly) and, on 5%, an
+  end-marker leaf (a head's tip) that the generator never weights.
 - Skinning, Blender's automatic weights (bone heat, `bone_heat.py`), given the GT skeleton: needs
   an interpreter with `bpy`; its unweighted vertices are scored as zero rows and counted.
 """
