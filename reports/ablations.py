@@ -12,7 +12,8 @@ results/ablations/<name>.csv. `evaluate` exports each run's last checkpoint (EMA
 scores it with `rig-lightning evaluate` (the run's generation settings, best of 4 as `rig`
 keeps) on the synthetic test set (200 shapes of seed 99) and on its posed copy (`rig-data pose
 data/synthetic_test --out data/synthetic_test_posed --seed 0 --max-angle 45`): the posed shapes
-are what pose augmentation is for. Scores go to results/ablations/scores.json, which
+are what pose augmentation is for (a run's evaluation newer than its checkpoint is kept, so
+`evaluate` can follow each run as it finishes). Scores go to results/ablations/scores.json, which
 `reports/results.py report` renders as the report's ablation section (`ablation_section`).
 """
 
@@ -89,7 +90,8 @@ def train(args) -> None:
 
 
 def evaluate_runs(args) -> None:
-    """Export each trained run and score it on every test set -> `args.scores`."""
+    """Export each trained run and score it on every test set -> `args.scores`. A run's scores
+    newer than its last checkpoint are kept (runs are scored as they finish training)."""
     from rig_lightning.evaluate import evaluate
     from rig_lightning.export import export
 
@@ -101,16 +103,19 @@ def evaluate_runs(args) -> None:
             print(f"{name}: not trained to step {args.steps}; left out (run `train` first)")
             continue
         model = RUNS / name / "model"
-        export(ckpt, model, overwrite=True)
-        scores["runs"][name] = {}
         for set_name, folder in TEST_SETS.items():
             if not (folder / "index.json").is_file():
                 print(f"{set_name}: no shards at {folder}; left out")
                 continue
             out = RUNS / name / f"evaluate_{set_name}"
-            evaluate(str(folder / "*.tar"), out, model=str(model), seed=0, gallery=0)
+            if not is_newer(out / "metrics.json", ckpt):
+                if not is_newer(model / "model.safetensors", ckpt):
+                    export(ckpt, model, overwrite=True)
+                evaluate(str(folder / "*.tar"), out, model=str(model), seed=0, gallery=0)
             report = json.loads((out / "metrics.json").read_text())
-            scores["runs"][name][set_name] = {k: v for k, v in report.items() if k != "skipped"}
+            scores["runs"].setdefault(name, {})[set_name] = {
+                k: v for k, v in report.items() if k != "skipped"
+            }
             print(f"{name} / {set_name}: IoU {report['iou']:.3f}, CD-J2J {report['cd_j2j']:.4f}", flush=True)
     scores["provenance"] = {
         "commit": subprocess.run(
@@ -122,6 +127,10 @@ def evaluate_runs(args) -> None:
     }
     Path(args.scores).write_text(json.dumps(scores, indent=2) + "\n")
     print(f"scores -> {args.scores}")
+
+
+def is_newer(path: Path, than: Path) -> bool:
+    return path.is_file() and path.stat().st_mtime > than.stat().st_mtime
 
 
 def ablation_section(scores: dict) -> list[str]:
