@@ -72,7 +72,8 @@ class RigWriter(BasePredictionWriter):
     generated skeleton and skin weights), `<key>_rig.txt` (RigNet's format) and `<key>.png` (a
     preview), the writers of `rig-lightning rig`; and `predictions.json`, per asset its joint count
     and outputs or its error (`predictions_rank<r>.json` per rank under DDP). A failing asset is
-    recorded and the others are written.
+    recorded and the others are written. `<key>` is the asset's key with '/' as '_', and `-2`,
+    `-3`, ... added where an earlier key gave the same name.
 
     Args:
         output_dir: the folder written; default: `<trainer.default_root_dir>/predictions`.
@@ -82,12 +83,13 @@ class RigWriter(BasePredictionWriter):
         super().__init__(write_interval="batch")
         self.output_dir = output_dir
         self.entries: list[dict] = []
+        self.names: set[str] = set()  # the file names written so far: two keys never share one
 
     def folder(self, trainer: L.Trainer) -> Path:
         return Path(self.output_dir or Path(trainer.default_root_dir) / "predictions")
 
     def on_predict_epoch_start(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
-        self.entries = []
+        self.entries, self.names = [], set()
         self.folder(trainer).mkdir(parents=True, exist_ok=True)
 
     def write_on_batch_end(
@@ -106,7 +108,7 @@ class RigWriter(BasePredictionWriter):
 
         out = self.folder(trainer)
         for item in prediction:
-            name = item["key"].replace("/", "_")
+            name = self.file_name(item["key"])
             entry = {"key": item["key"], "joints": len(item["parents"])}
             try:
                 rig = Rig(item["joints"], item["parents"], weights=item["weights"])
@@ -117,6 +119,16 @@ class RigWriter(BasePredictionWriter):
                 entry["error"] = describe_error(Path(item["key"]), error)
                 print(f"rig-lightning predict: {entry['error']}", file=sys.stderr)
             self.entries.append(entry)
+
+    def file_name(self, key: str) -> str:
+        """The key as a file name ('/' -> '_'), with `-2`, `-3`, ... where an earlier key had it."""
+        name, n = key.replace("/", "_"), 1
+        candidate = name
+        while candidate in self.names:
+            n += 1
+            candidate = f"{name}-{n}"
+        self.names.add(candidate)
+        return candidate
 
     def on_predict_epoch_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
         written = sum("error" not in entry for entry in self.entries)

@@ -93,3 +93,11 @@ def test_a_failing_asset_is_recorded_and_the_others_written(tmp_path, capsys):
         capsys.readouterr().err
         == "rig-lightning predict: cycle: the skeleton must have exactly one root, found 0\n"
     )
+
+
+def test_keys_that_share_a_file_name_get_their_own_files(tmp_path):
+    writer = RigWriter(output_dir=str(tmp_path))
+    writer.on_predict_epoch_start(SimpleNamespace(default_root_dir=str(tmp_path)), None)
+    # '/' becomes '_': "a/b" and "a_b" would both be a_b.glb, and a later batch must not reuse a name
+    assert [writer.file_name(key) for key in ("a/b", "a_b", "a/b")] == ["a_b", "a_b-2", "a_b-3"]
+    assert writer.file_name("c") == "c"
