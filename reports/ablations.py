@@ -25,7 +25,6 @@ import json
 import os
 import subprocess
 import sys
-import time
 from datetime import datetime, timezone
 from pathlib import Path
 
@@ -95,7 +94,6 @@ def evaluate_runs(args) -> None:
     from rig_lightning.evaluate import evaluate
     from rig_lightning.export import export
 
-    started = time.time()
     scores = {"steps": args.steps, "runs": {}}
     for name in ABLATIONS:
         ckpt = RUNS / name / "checkpoints" / "last.ckpt"
@@ -123,7 +121,6 @@ def evaluate_runs(args) -> None:
         ).stdout.strip(),
         "date": datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
         "machine": f"{os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f} at the end",
-        "seconds": round(time.time() - started),
     }
     Path(args.scores).write_text(json.dumps(scores, indent=2) + "\n")
     print(f"scores -> {args.scores}")
@@ -145,8 +142,9 @@ def ablation_section(scores: dict) -> list[str]:
         f"and with one change each, every run {scores['steps']:,} steps from scratch (batch 16, the rate's cosine "
         "over those steps), scored by `rig-lightning evaluate` as above on the synthetic test set and on its posed "
         "copy (`rig-data pose`, joints turned up to 45 degrees: what pose augmentation is for). Trained and scored "
-        f"by `python reports/ablations.py train` and `evaluate` (commit {source['commit']}, {source['date']}, "
-        f"{source['seconds']} s of scoring); their curves are results/ablations/<run>.csv. Best of each column in bold.",
+        f"by `python reports/ablations.py train` and `evaluate` (commit {source['commit']}, {source['date']}); "
+        "their curves (training minutes, the machine's load) are results/ablations/<run>.csv. Best of each column "
+        "in bold.",
         "",
     ]
     header = ["run", "change", *(f"{name}: {column}" for name in sets for _, column, _ in SHOWN)]

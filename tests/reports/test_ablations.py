@@ -69,7 +69,7 @@ def test_the_table_bolds_each_columns_best_and_dashes_what_is_missing():
 
     scores = {
         "steps": 2000,
-        "provenance": {"commit": "abc1234", "date": "2026-12-18 15:00 UTC", "seconds": 60},
+        "provenance": {"commit": "abc1234", "date": "2026-12-18 15:00 UTC"},
         "runs": {
             "reference": {"synthetic": scored(0.5, 0.04, 0.5), "posed": scored(0.4, 0.05, 0.6)},
             "l2_head": {"synthetic": scored(0.3, 0.06, 0.45)},
