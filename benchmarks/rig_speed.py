@@ -5,8 +5,9 @@ mesh, by stage, and the command end to end.
                                    [--joints N] [--skin-points 2048] [--threads N] [--no-cli]
 
 The mesh is a procedural humanoid (`rig-data synth`'s generator, seed 0), subdivided (each
-triangle into four, the new vertices on the edges' midpoints) until it has at least `--vertices`
-vertices, written as an OBJ. Two rows, each the best of `--repeats` runs after one warm-up run:
+triangle into four, the new vertices on the edges' midpoints) to `--vertices` vertices: whole
+while it stays under the count, then only as many of its first faces as reach it; written as an
+OBJ. Two rows, each the best of `--repeats` runs after one warm-up run:
 
 - Python: `rig_command.rig_file`, what `rig` does for each mesh once the model is loaded (load the
   file, generate the best of the model's skeleton count, skin, write GLB, RigNet txt and PNG),
@@ -32,6 +33,7 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
 import torch
 import trimesh
 from harness import load_average, machine
@@ -46,11 +48,22 @@ TARGET_SECONDS = 1.0
 
 
 def creature_obj(path: Path, vertices: int) -> tuple[int, int]:
-    """Write a procedural humanoid subdivided to at least `vertices` vertices; (vertices, faces)."""
+    """Write a procedural humanoid of `vertices` vertices (at least the generator's own count):
+    subdivided whole while that stays under `vertices`, then its first faces subdivided, as many
+    as bring it to that count (their last may pass it by up to 2); (vertices, faces)."""
     asset = generate_asset(0, 0, "humanoid")
     mesh = trimesh.Trimesh(asset.vertices, asset.faces, process=False)
-    while len(mesh.vertices) < vertices:
+    while len(mesh.subdivide().vertices) <= vertices:
         mesh = mesh.subdivide()
+    low, high = 0, len(mesh.faces)  # the fewest first faces whose subdivision reaches `vertices`
+    while low < high and len(mesh.vertices) < vertices:
+        middle = (low + high) // 2
+        if len(mesh.subdivide(face_index=np.arange(middle)).vertices) >= vertices:
+            high = middle
+        else:
+            low = middle + 1
+    if low:
+        mesh = mesh.subdivide(face_index=np.arange(low))
     mesh.export(path)
     return len(mesh.vertices), len(mesh.faces)
 

@@ -22,10 +22,13 @@ def load_rig_speed():
         sys.path.remove(str(REPO / "benchmarks"))
 
 
-def test_the_creature_is_subdivided_to_at_least_the_vertices_asked(tmp_path):
+def test_the_creature_is_subdivided_to_the_vertices_asked(tmp_path):
     rig_speed = load_rig_speed()
     path = tmp_path / "creature.obj"
-    num_vertices, num_faces = rig_speed.creature_obj(path, 3000)
+    num_vertices, num_faces = rig_speed.creature_obj(path, 10000)
     vertices, faces = load_mesh(path)
     assert (len(vertices), len(faces)) == (num_vertices, num_faces)
-    assert num_vertices >= 3000
+    assert 10000 <= num_vertices <= 10002  # the last face subdivided adds up to 3 midpoints
+    # fewer than the generator's own: its mesh unchanged
+    small, _ = rig_speed.creature_obj(tmp_path / "small.obj", 100)
+    assert 100 < small < 10000
