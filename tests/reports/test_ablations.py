@@ -3,15 +3,9 @@ ablation table from hand-made scores."""
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
+from tests.reports import report_module
 
-REPO = Path(__file__).resolve().parents[2]
-sys.path.insert(0, str(REPO / "reports"))  # the report's scripts import their siblings
-try:
-    import ablations
-finally:
-    sys.path.remove(str(REPO / "reports"))
+ablations = report_module("ablations")
 
 
 def test_each_run_is_the_recipe_with_its_one_change(tmp_path, monkeypatch):

@@ -4,22 +4,17 @@ hand-checkable cases."""
 from __future__ import annotations
 
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from rig_lightning.metrics import functional as F
+from tests.reports import report_module
 from tests.reports.report_data import BAR_JOINTS, BAR_PARENTS, bar_asset, by_nearest_bone_by_hand
 
-REPO = Path(__file__).resolve().parents[2]
-sys.path.insert(0, str(REPO / "reports"))  # the report's scripts import their siblings
-try:
-    import baselines
-    import bone_heat
-    import categories
-finally:
-    sys.path.remove(str(REPO / "reports"))
+baselines = report_module("baselines")
+bone_heat = report_module("bone_heat")
+categories = report_module("categories")
 
 
 def test_nearest_bone_gives_each_vertex_the_joint_of_its_nearest_bone():

@@ -4,15 +4,11 @@ from __future__ import annotations
 
 import csv
 import json
-import sys
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parents[2]
-sys.path.insert(0, str(REPO / "reports"))
-try:
-    import model_card
-finally:
-    sys.path.remove(str(REPO / "reports"))
+from tests.reports import report_module
+
+model_card = report_module("model_card")
 
 
 def write_dataset(folder: Path, train: int, packages: list[dict] | None = None) -> Path:

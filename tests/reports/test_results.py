@@ -4,21 +4,14 @@ model, and the numbers it writes traced back to their inputs."""
 from __future__ import annotations
 
 import json
-import sys
-from pathlib import Path
 
 import pytest
 
+from tests.reports import report_module
 from tests.reports.report_data import write_bars
 
-REPO = Path(__file__).resolve().parents[2]
-sys.path.insert(0, str(REPO / "reports"))  # the report's scripts import their siblings
-try:
-    import results_markdown
-
-    import results
-finally:
-    sys.path.remove(str(REPO / "reports"))
+results_markdown = report_module("results_markdown")
+results = report_module("results")
 
 
 @pytest.fixture(scope="module")

@@ -2,22 +2,15 @@
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
 
 from rig_lightning.io.shards import Asset, DatasetWriter
 from rig_lightning.rig import Rig
+from tests.reports import report_module
 from tests.reports.report_data import BAR_JOINTS, BAR_PARENTS, bar_asset
 
-REPO = Path(__file__).resolve().parents[2]
-sys.path.insert(0, str(REPO / "reports"))  # the report's scripts import their siblings
-try:
-    import skin_baseline_check as check
-finally:
-    sys.path.remove(str(REPO / "reports"))
+check = report_module("skin_baseline_check")
 
 
 def test_shape_stats_count_each_kind_of_miss_and_the_one_hot_floor():
