@@ -23,7 +23,7 @@ is not counted. `--resume CKPT` goes on from a checkpoint of the run, appending 
 CSV. Validation is the trainer's own: teacher-forced losses on every validation shape, and real
 generation (not teacher forcing) scored with the metrics on `generation_shapes` shapes (set it
 to the size of the validation set to score all of them). `--steps N` stops after N steps
-instead if that comes first; the learning rate stays at its peak after warmup unless
+instead if that comes first (with no `--minutes`, only the steps end the run); the learning rate stays at its peak after warmup unless
 `--anneal` decays it over those N steps (the recipe's cosine). Every validation appends a row
 to the CSV: minutes of training, samples seen, step, the learning rate, the stretch (0, then
 one more per resume), how busy the machine was (load, cpu_per_second), and every logged value
@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import math
 import os
 import sys
 import time
@@ -76,8 +77,8 @@ class TrainingClock(L.Callback):
     seconds the training process used since the last row, per wall second of training
     (about 2 on two idle cores; less when other work shares them)."""
 
-    def __init__(self, minutes: float, steps: int | None, out: Path, rows: list[dict] | None = None):
-        self.budget = minutes * 60
+    def __init__(self, minutes: float | None, steps: int | None, out: Path, rows: list[dict] | None = None):
+        self.budget = math.inf if minutes is None else minutes * 60
         self.steps = steps
         self.out = out
         self.rows: list[dict] = list(rows or [])
@@ -143,7 +144,7 @@ def write_curve(rows: list[dict], out: Path) -> None:
 
 def run(
     out: Path,
-    minutes: float,
+    minutes: float | None,
     every: int,
     cli_args: list[str],
     steps: int | None = None,
@@ -151,7 +152,7 @@ def run(
     anneal: bool = False,
     resume: Path | None = None,
 ) -> None:
-    """Train until `minutes` of training time; with `resume` (a checkpoint of this curve's run),
+    """Train until `minutes` of training time (None: until `steps`); with `resume` (a checkpoint of this curve's run),
     go on from it, appending to the CSV `out` (whose last row gives the minutes so far)."""
     if anneal and steps is None:
         raise ValueError("anneal decays the learning rate over `steps`: give them")
@@ -311,7 +312,9 @@ def main(argv: list[str] | None = None) -> None:
     commands = parser.add_subparsers(dest="command", required=True)
     run_parser = commands.add_parser("run", help="train one config and record its curve")
     run_parser.add_argument("--out", type=Path, required=True, help="CSV to write")
-    run_parser.add_argument("--minutes", type=float, required=True, help="training time budget")
+    run_parser.add_argument(
+        "--minutes", type=float, help="training time budget (needed unless --steps ends the run)"
+    )
     run_parser.add_argument(
         "--steps",
         type=int,
@@ -360,6 +363,8 @@ def main(argv: list[str] | None = None) -> None:
         help="also print the mean CD-J2J and IoU of the last K rows against the K before",
     )
     args = parser.parse_args(argv)
+    if args.command == "run" and args.minutes is None and args.steps is None:
+        parser.error("run needs --minutes, --steps or both")
     if args.command == "run":
         run(
             args.out,

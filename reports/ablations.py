@@ -58,7 +58,7 @@ def train_command(name: str, steps: int, every: int) -> list[str]:
     """The learning_curve.py line that trains (or resumes) ablation `name` for `steps` steps."""
     folder = RUNS / name
     command = [sys.executable, str(ROOT / "benchmarks" / "learning_curve.py"), "run"]
-    command += ["--out", str(LOGS / f"{name}.csv"), "--minutes", "100000", "--steps", str(steps)]
+    command += ["--out", str(LOGS / f"{name}.csv"), "--steps", str(steps)]
     command += ["--anneal", "--every", str(every)]
     last = folder / "checkpoints" / "last.ckpt"
     if last.is_file():

@@ -53,7 +53,7 @@ def test_the_rate_stays_at_its_peak_unless_annealed_over_the_steps(tmp_path, tin
 def test_a_resumed_curve_goes_on_from_its_checkpoint_and_appends_its_rows(tmp_path, tiny_fit_args):
     args = tiny_fit_args(tmp_path / "run", 1)
     curve = tmp_path / "curve.csv"
-    learning_curve.run(curve, minutes=10, every=2, cli_args=args, steps=2)
+    learning_curve.run(curve, minutes=None, every=2, cli_args=args, steps=2)  # the steps alone end it
     last, packed = tmp_path / "run" / "checkpoints" / "last.ckpt", tmp_path / "packed.ckpt"
     learning_curve.pack(last, packed)  # what a campaign commits between stretches
     moments = torch.load(packed, weights_only=False)["optimizer_states"][0]["state"][0]
@@ -78,6 +78,12 @@ def test_a_resumed_curve_goes_on_from_its_checkpoint_and_appends_its_rows(tmp_pa
 def test_anneal_needs_the_steps_to_decay_over(tmp_path, tiny_fit_args):
     with pytest.raises(ValueError, match="steps"):
         learning_curve.run(tmp_path / "c.csv", minutes=1, every=2, cli_args=[], anneal=True)
+
+
+def test_a_run_needs_a_budget_of_minutes_or_steps(tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        learning_curve.main(["run", "--out", str(tmp_path / "c.csv")])
+    assert "--minutes, --steps or both" in capsys.readouterr().err
 
 
 def test_the_trend_compares_the_means_of_the_last_rows_with_those_before():

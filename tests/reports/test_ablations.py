@@ -15,7 +15,7 @@ def test_each_run_is_the_recipe_with_its_one_change(tmp_path, monkeypatch):
     # the learning_curve options: the same budget, annealed over it, for every run
     for name, line in lines.items():
         assert line[2:split[name]] == [
-            "run", "--out", str(ablations.LOGS / f"{name}.csv"), "--minutes", "100000",
+            "run", "--out", str(ablations.LOGS / f"{name}.csv"),
             "--steps", "300", "--anneal", "--every", "100",
         ]  # fmt: skip
     changes = {
