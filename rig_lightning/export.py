@@ -35,6 +35,7 @@ def export(
     out: str | Path,
     overwrite: bool = False,
     dtype: Literal["float32", "float16"] = "float32",
+    sampling_steps: int | None = None,
 ) -> int:
     """Export a training checkpoint as a plain model folder, with EMA weights when the run used them.
 
@@ -45,6 +46,8 @@ def export(
         out: the folder to write; refused when it exists and is not empty, unless --overwrite.
         overwrite: replace the model files in a non-empty OUT.
         dtype: float32, or float16 for half the file size (loaded back as float32).
+        sampling_steps: the diffusion steps the model samples each joint with (default: the run's);
+            fewer is faster, a trade measured by studies/sampling_steps.py.
 
     Returns the exit code (0).
     """
@@ -57,6 +60,12 @@ def export(
         raise ModelError(f"{out}: the folder is not empty; pass --overwrite to replace its model files")
     checkpoint = read_checkpoint(ckpt)
     config = network_config(checkpoint, ckpt)
+    if sampling_steps is not None:  # the schedule holds no weights: any count fits them
+        if not 1 <= sampling_steps <= config.diffusion_steps:
+            raise ModelError(
+                f"--sampling_steps must be in 1..{config.diffusion_steps} (the run's diffusion steps), got {sampling_steps}"
+            )
+        config = dataclasses.replace(config, sampling_steps=sampling_steps)
     model = RigAnything(config)
     try:  # a mismatch fails here, before anything is written
         model.load_state_dict(network_state(checkpoint, ckpt))

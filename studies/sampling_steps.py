@@ -1,10 +1,13 @@
 """Skeleton quality and joint-head time against the number of diffusion sampling steps.
 
     python studies/sampling_steps.py [--model shipped|DIR|X.ckpt] [--data "data/synthetic_test/*.tar"]
-                                     [--steps 50 25 20 10] [--samples 1] [--seed 0]
+                                     [--steps 50 25 20 10] [--samples N] [--temperature T]
+                                     [--pointer-temperature T] [--seed 0]
 
 `sampling_steps` only sets how many respaced steps the ancestral sampler takes (the weights
-were trained on all 1000 timesteps), so one trained model can be sampled with each count. For
+were trained on all 1000 timesteps), so one trained model can be sampled with each count. The
+skeletons are sampled as `rig` samples them: the model's generation settings (skeletons per
+shape, temperature, pointer temperature; docs/downstream.md) unless an option overrides one. For
 every count, the skeletons of every shape of `--data` (all splits of a test set made by
 `reports/results.py data`) are generated from the same points and the same seeds, and scored
 with the skeleton metrics of docs/metrics.md as `rig-lightning evaluate` scores them; the joint head's
@@ -24,8 +27,9 @@ import torch
 
 from rig_lightning.data import EvalStream, ExampleConfig, resolve_datasets
 from rig_lightning.evaluate import EvalOptions, Evaluation
+from rig_lightning.inference import RigOptions
 from rig_lightning.model import RigAnything
-from rig_lightning.model_files import load_model, resolve_model_path
+from rig_lightning.model_files import GenerationSettings, generation_of, load_model, resolve_model_path
 
 sys.path.insert(
     0, str(Path(__file__).resolve().parents[1] / "benchmarks")
@@ -42,11 +46,17 @@ def with_sampling_steps(model: RigAnything, steps: int) -> RigAnything:
     return resampled.eval()
 
 
-def score(model: RigAnything, data: str, samples: int, seed: int) -> dict[str, float]:
+def score(model: RigAnything, data: str, generation: GenerationSettings, seed: int) -> dict[str, float]:
     """Skeleton metrics, mean generated joints, and joint-head milliseconds per generated joint."""
     config = ExampleConfig(model.config.num_points, model.config.max_joints)
     stream = EvalStream("test", resolve_datasets(data, "test"), config, 8, seed)
-    evaluation = Evaluation(model, EvalOptions(samples=samples, seed=seed))
+    options = EvalOptions(
+        samples=generation.num_samples,
+        seed=seed,
+        temperature=generation.temperature,
+        pointer_temperature=generation.pointer_temperature,
+    )
+    evaluation = Evaluation(model, options)
     head, head_seconds, head_calls = model.joint_head, [0.0], [0]
     sample = head.sample
 
@@ -75,18 +85,24 @@ def main() -> None:
     parser.add_argument("--model", default="shipped", help="shipped, a model folder or a .ckpt")
     parser.add_argument("--data", default="data/synthetic_test/*.tar")
     parser.add_argument("--steps", type=int, nargs="+", default=[50, 25, 20, 10])
-    parser.add_argument("--samples", type=int, default=1)
+    parser.add_argument("--samples", type=int, help="skeletons per shape (default: the model's)")
+    parser.add_argument("--temperature", type=float, help="diffusion noise (default: the model's)")
+    parser.add_argument("--pointer-temperature", type=float, help="joint pointer (default: the model's)")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
     path = resolve_model_path(None if args.model == "shipped" else args.model)
     model = load_model(path)
+    generation = generation_of(model).overridden(
+        args.temperature, args.pointer_temperature, args.samples, RigOptions.samples
+    )
     print(machine())
     print(
         f"model {args.model} (trained with sampling_steps = {model.config.sampling_steps}), data {args.data}, "
-        f"{args.samples} sample(s) per shape, seed {args.seed}"
+        f"best of {generation.num_samples} skeleton(s) per shape at temperature {generation.temperature} "
+        f"(pointer {generation.pointer_temperature}), seed {args.seed}"
     )
     rows = {
-        steps: score(with_sampling_steps(model, steps), args.data, args.samples, args.seed)
+        steps: score(with_sampling_steps(model, steps), args.data, generation, args.seed)
         for steps in args.steps
     }
     reference = rows[args.steps[0]]

@@ -9,6 +9,7 @@ import lightning as L
 import pytest
 import torch
 from lightning.pytorch.callbacks import EMAWeightAveraging, ModelCheckpoint
+from safetensors.torch import load_file
 
 from rig_lightning.__main__ import main
 from rig_lightning.data import RigDataModule
@@ -81,6 +82,23 @@ def test_export_load_generate_equals_the_checkpoint_network(ema_checkpoint, tmp_
     assert json.loads((out / CONFIG_FILE).read_text()) == asdict(
         RigAnythingConfig.from_preset("tiny", sampling_steps=5)
     )
+
+
+def test_sampling_steps_set_at_export_change_only_the_schedule(ema_checkpoint, tmp_path, capsys):
+    run_steps, fewer = tmp_path / "run_steps", tmp_path / "fewer"
+    main(["export", "--ckpt", str(ema_checkpoint), "--out", str(run_steps)])
+    assert main(["export", "--ckpt", str(ema_checkpoint), "--out", str(fewer), "--sampling_steps=2"]) == 0
+    config = json.loads((fewer / CONFIG_FILE).read_text())
+    assert config == json.loads((run_steps / CONFIG_FILE).read_text()) | {"sampling_steps": 2}  # run's: 5
+    weights = [load_file(folder / WEIGHTS_FILE) for folder in (fewer, run_steps)]
+    assert weights[0].keys() == weights[1].keys()
+    assert all(torch.equal(weights[0][k], weights[1][k]) for k in weights[0])
+    assert len(load_model(fewer).joint_head.schedule.steps) == 2
+    assert (
+        main(["export", "--ckpt", str(ema_checkpoint), "--out", str(tmp_path / "x"), "--sampling_steps=0"])
+        == 2
+    )
+    assert "--sampling_steps must be in 1..1000 (the run's diffusion steps), got 0" in capsys.readouterr().err
 
 
 def test_the_export_carries_the_generation_settings_of_validation(ema_checkpoint, tmp_path):
