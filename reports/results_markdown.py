@@ -90,16 +90,21 @@ def target_rows(sets: dict) -> list[list[str]]:
     return rows
 
 
-def curve_trend(curve: list[dict], metric: str, rows: int = 2) -> tuple[float, float, float] | None:
+def curve_trend(curve: list[dict], metric: str, hours: float = 2.0) -> tuple[float, float, float, int] | None:
     """A validation curve's trend in `metric` (`benchmarks/learning_curve.py`'s CSV rows, as
-    floats): the mean of its last `rows` rows, the mean of the `rows` before, and the change per
-    training hour between the two; None without enough rows."""
-    if len(curve) < 2 * rows:
+    floats): the least-squares line through its rows of the last `hours` training hours, as its
+    values at the first and the last of them, its change per training hour and the number of
+    rows; None with fewer than 3 rows there. A line evens out validation's row-to-row noise,
+    which two rows against two can mistake for a trend."""
+    end = curve[-1]["minutes"] if curve else 0.0
+    window = [r for r in curve if r["minutes"] >= end - 60 * hours]
+    if len(window) < 3:
         return None
-    before, last = curve[-2 * rows : -rows], curve[-rows:]
-    mean = [sum(r[metric] for r in part) / rows for part in (before, last)]
-    hours = (sum(r["minutes"] for r in last) - sum(r["minutes"] for r in before)) / rows / 60
-    return mean[0], mean[1], (mean[1] - mean[0]) / hours
+    x = [r["minutes"] / 60 for r in window]
+    y = [r[metric] for r in window]
+    x_mean, y_mean = sum(x) / len(x), sum(y) / len(y)
+    slope = sum((a - x_mean) * (b - y_mean) for a, b in zip(x, y)) / sum((a - x_mean) ** 2 for a in x)
+    return y_mean + slope * (x[0] - x_mean), y_mean + slope * (x[-1] - x_mean), slope, len(window)
 
 
 def missed_section(sets: dict, curve: list[dict] | None) -> list[str]:
@@ -117,12 +122,18 @@ def missed_section(sets: dict, curve: list[dict] | None) -> list[str]:
     lines = ["## Where targets are missed", "", *missed, ""]
     trends = {metric: curve_trend(curve or [], f"val/{metric}") for metric in ("iou", "cd_j2j")}
     if all(trends.values()):
-        (iou_before, iou_last, iou_rate), (cd_before, cd_last, cd_rate) = trends["iou"], trends["cd_j2j"]
+        (iou_before, iou_last, iou_rate, count), (cd_before, cd_last, cd_rate, _) = (
+            trends["iou"],
+            trends["cd_j2j"],
+        )
         last = curve[-1]
         if iou_last >= IOU_TARGET:
             outlook = "Validation already reaches the synthetic IoU target: the gap is the test sets' own."
-        elif iou_rate <= 0:
-            outlook = "The curve is flat: more hours at this rate would not reach the synthetic IoU target."
+        elif iou_rate <= 0 or (IOU_TARGET - iou_last) / iou_rate > last["minutes"] / 60:
+            outlook = (
+                "The curve is about flat: at that rate the synthetic IoU target is more training hours away "
+                "than the run has trained in all, so more hours of this recipe will not close it."
+            )
         else:
             outlook = (
                 f"At that rate the synthetic IoU target would need about {(IOU_TARGET - iou_last) / iou_rate:.1f} "
@@ -132,8 +143,9 @@ def missed_section(sets: dict, curve: list[dict] | None) -> list[str]:
             )
         lines += [
             f"The training curve (results/campaign/small.csv: validation shapes of the training seed, "
-            f"{last['step']:,.0f} steps, {last['minutes'] / 60:.2f} training hours): the mean of its last 2 rows "
-            f"against the 2 before, IoU {iou_before:.3f} -> {iou_last:.3f} ({iou_rate:+.3f} per training hour), "
+            f"{last['step']:,.0f} steps, {last['minutes'] / 60:.2f} training hours): a least-squares line through "
+            f"its {count} rows of the last 2 training hours goes IoU {iou_before:.3f} -> {iou_last:.3f} "
+            f"({iou_rate:+.3f} per training hour), "
             f"CD-J2J {cd_before:.4f} -> {cd_last:.4f} ({cd_rate:+.4f} per hour), the learning rate "
             f"{last['lr']:.2g} at the last row. {outlook} What was tried, stretch by stretch: "
             "results/campaign/README.md.",

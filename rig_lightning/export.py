@@ -152,6 +152,7 @@ def model_card(
         f"stored as {dtype}, {parameters / 1e6:.2f} M parameters.",
         f"Training: {checkpoint.get('global_step', '?')} optimizer steps, epoch {checkpoint.get('epoch', '?')}, "
         f"Lightning {checkpoint.get('pytorch-lightning_version', '?')}.",
+        *_sampling_steps_note(config, network_config(checkpoint, ckpt)),
         "",
         "Use: `rig-lightning rig mesh.obj --model THIS_FOLDER --out rigged/`; in Python, "
         "`rig_lightning.load_model(THIS_FOLDER)`. The network works in the model input frame "
@@ -183,6 +184,16 @@ def model_card(
         "",
     ]
     return "\n".join(lines)
+
+
+def _sampling_steps_note(config: RigAnythingConfig, run: RigAnythingConfig) -> list[str]:
+    """A line when export set other sampling steps than the run's (its validation used those)."""
+    if config.sampling_steps == run.sampling_steps:
+        return []
+    return [
+        f"Sampling steps: {config.sampling_steps}, set at export (`--sampling_steps`); the run sampled, "
+        f"and so validated, with {run.sampling_steps}."
+    ]
 
 
 def _table(values: dict) -> list[str]:

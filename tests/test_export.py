@@ -94,6 +94,8 @@ def test_sampling_steps_set_at_export_change_only_the_schedule(ema_checkpoint, t
     assert weights[0].keys() == weights[1].keys()
     assert all(torch.equal(weights[0][k], weights[1][k]) for k in weights[0])
     assert len(load_model(fewer).joint_head.schedule.steps) == 2
+    card = "the run sampled, and so validated, with 5"
+    assert card in (fewer / "README.md").read_text() and card not in (run_steps / "README.md").read_text()
     assert (
         main(["export", "--ckpt", str(ema_checkpoint), "--out", str(tmp_path / "x"), "--sampling_steps=0"])
         == 2

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -26,7 +27,8 @@ def test_the_shipped_model_is_the_small_preset_within_the_size_limit():
     assert folder is not None, "rig_lightning/assets/model is missing: rig has no default model"
     assert sum(path.stat().st_size for path in folder.iterdir()) <= SHIPPED_LIMIT_BYTES
     model = load_model(folder)
-    assert model.config == PRESETS["small"]  # the campaign's network (configs/campaign.yaml)
+    # the campaign's network (configs/campaign.yaml), exported to sample with 10 diffusion steps
+    assert model.config == replace(PRESETS["small"], sampling_steps=10)
     card = (folder / "README.md").read_text()
     assert "## Validation metrics" in card and "## Training campaign" in card  # how it was trained, on what
 

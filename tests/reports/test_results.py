@@ -83,18 +83,29 @@ def test_the_report_prints_the_numbers_of_the_scores_file(report):
 
 
 def test_missed_targets_say_by_how_much_and_the_curves_rate_per_hour():
-    # IoU 0.4, 0.5 at 0 and 60 minutes, 0.6, 0.7 at 120 and 180: means 0.45 -> 0.65 two hours apart
+    # IoU 0.4, 0.5, 0.6, 0.7 at 0, 60, 120, 180 minutes: the last 2 hours' 3 rows lie on a line of 0.1 per hour
     curve = [
         {"minutes": 60.0 * i, "step": 1000.0 * i, "lr": 1e-4, "val/iou": 0.4 + 0.1 * i, "val/cd_j2j": 0.05}
         for i in range(4)
     ]
-    assert results_markdown.curve_trend(curve, "val/iou") == pytest.approx((0.45, 0.65, 0.1))
+    assert results_markdown.curve_trend(curve, "val/iou") == pytest.approx((0.5, 0.7, 0.1, 3))
+    noisy = [dict(row, **{"val/iou": iou}) for row, iou in zip(curve, (0.5, 0.7, 0.5, 0.7))]
+    assert results_markdown.curve_trend(noisy, "val/iou")[2] == pytest.approx(0.0)  # up, down, up: flat
+    assert results_markdown.curve_trend(curve[:2], "val/iou") is None
     sets = {"synthetic": {"all": {"methods": {"model": {"iou": 0.70, "cd_j2j": 0.030}}}}}
     text = "\n".join(results_markdown.missed_section(sets, curve))
     assert "- joint IoU, synthetic: 0.700 against 0.75 (short by 0.050)" in text
     assert "CD-J2J, synthetic" not in text  # 0.030 meets its target of 0.035
-    assert "IoU 0.450 -> 0.650 (+0.100 per training hour)" in text
-    assert "would need about 1.0 more training hours" in text  # (0.75 - 0.65) / 0.1
+    assert (
+        "its 3 rows of the last 2 training hours goes IoU 0.500 -> 0.700 (+0.100 per training hour)" in text
+    )
+    assert "would need about 0.5 more training hours" in text  # (0.75 - 0.7) / 0.1
+    slow = [
+        dict(row, **{"val/iou": 0.6 + 0.01 * i}) for i, row in enumerate(curve)
+    ]  # 12 hours to go, 3 trained
+    assert "more hours of this recipe will not close it" in "\n".join(
+        results_markdown.missed_section(sets, slow)
+    )
     assert (
         results_markdown.missed_section({"synthetic": {"all": {"methods": {"model": {"iou": 0.8}}}}}, curve)
         == []
