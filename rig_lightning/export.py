@@ -61,11 +61,12 @@ def export(
     checkpoint = read_checkpoint(ckpt)
     config = network_config(checkpoint, ckpt)
     if sampling_steps is not None:  # the schedule holds no weights: any count fits them
-        if not 1 <= sampling_steps <= config.diffusion_steps:
+        try:  # the config checks the count
+            config = dataclasses.replace(config, sampling_steps=sampling_steps)
+        except ValueError as error:
             raise ModelError(
-                f"--sampling_steps must be in 1..{config.diffusion_steps} (the run's diffusion steps), got {sampling_steps}"
-            )
-        config = dataclasses.replace(config, sampling_steps=sampling_steps)
+                f"--sampling_steps {sampling_steps}: {error} (this run's diffusion_steps: {config.diffusion_steps})"
+            ) from None
     model = RigAnything(config)
     try:  # a mismatch fails here, before anything is written
         model.load_state_dict(network_state(checkpoint, ckpt))

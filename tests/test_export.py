@@ -100,7 +100,10 @@ def test_sampling_steps_set_at_export_change_only_the_schedule(ema_checkpoint, t
         main(["export", "--ckpt", str(ema_checkpoint), "--out", str(tmp_path / "x"), "--sampling_steps=0"])
         == 2
     )
-    assert "--sampling_steps must be in 1..1000 (the run's diffusion steps), got 0" in capsys.readouterr().err
+    assert (
+        "--sampling_steps 0: need 1 <= sampling_steps <= diffusion_steps (this run's diffusion_steps: 1000)"
+        in capsys.readouterr().err
+    )
 
 
 def test_the_export_carries_the_generation_settings_of_validation(ema_checkpoint, tmp_path):

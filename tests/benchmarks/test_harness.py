@@ -2,19 +2,14 @@
 
 from __future__ import annotations
 
-import importlib.util
 from dataclasses import replace
-from pathlib import Path
 
 import pytest
 
 from rig_lightning.model import PRESETS
+from tests.scripts import script_module
 
-REPO = Path(__file__).resolve().parents[2]
-
-spec = importlib.util.spec_from_file_location("harness", REPO / "benchmarks" / "harness.py")
-harness = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(harness)
+harness = script_module("benchmarks", "harness")
 
 
 def test_a_bare_preset_name_is_the_preset():

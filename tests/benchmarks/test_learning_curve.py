@@ -3,17 +3,13 @@
 from __future__ import annotations
 
 import csv
-import importlib.util
-from pathlib import Path
 
 import pytest
 import torch
 
-REPO = Path(__file__).resolve().parents[2]
+from tests.scripts import script_module
 
-spec = importlib.util.spec_from_file_location("learning_curve", REPO / "benchmarks" / "learning_curve.py")
-learning_curve = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(learning_curve)
+learning_curve = script_module("benchmarks", "learning_curve")
 
 
 def test_rescoring_the_kept_checkpoints_under_the_runs_settings_gives_its_rows(tmp_path, tiny_fit_args):

@@ -3,9 +3,9 @@ ablation table from hand-made scores."""
 
 from __future__ import annotations
 
-from tests.reports import report_module
+from tests.scripts import script_module
 
-ablations = report_module("ablations")
+ablations = script_module("reports", "ablations")
 
 
 def test_each_run_is_the_recipe_with_its_one_change(tmp_path, monkeypatch):

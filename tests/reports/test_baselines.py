@@ -9,12 +9,12 @@ import numpy as np
 import pytest
 
 from rig_lightning.metrics import functional as F
-from tests.reports import report_module
 from tests.reports.report_data import BAR_JOINTS, BAR_PARENTS, bar_asset, by_nearest_bone_by_hand
+from tests.scripts import script_module
 
-baselines = report_module("baselines")
-bone_heat = report_module("bone_heat")
-categories = report_module("categories")
+baselines = script_module("reports", "baselines")
+bone_heat = script_module("reports", "bone_heat")
+categories = script_module("reports", "categories")
 
 
 def test_nearest_bone_gives_each_vertex_the_joint_of_its_nearest_bone():

@@ -6,9 +6,9 @@ import csv
 import json
 from pathlib import Path
 
-from tests.reports import report_module
+from tests.scripts import script_module
 
-model_card = report_module("model_card")
+model_card = script_module("reports", "model_card")
 
 
 def write_dataset(folder: Path, train: int, packages: list[dict] | None = None) -> Path:

@@ -7,11 +7,11 @@ import json
 
 import pytest
 
-from tests.reports import report_module
 from tests.reports.report_data import write_bars
+from tests.scripts import script_module
 
-results_markdown = report_module("results_markdown")
-results = report_module("results")
+results_markdown = script_module("reports", "results_markdown")
+results = script_module("reports", "results")
 
 
 @pytest.fixture(scope="module")

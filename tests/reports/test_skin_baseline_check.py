@@ -7,10 +7,10 @@ import pytest
 
 from rig_lightning.io.shards import Asset, DatasetWriter
 from rig_lightning.rig import Rig
-from tests.reports import report_module
 from tests.reports.report_data import BAR_JOINTS, BAR_PARENTS, bar_asset
+from tests.scripts import script_module
 
-check = report_module("skin_baseline_check")
+check = script_module("reports", "skin_baseline_check")
 
 
 def test_shape_stats_count_each_kind_of_miss_and_the_one_hot_floor():

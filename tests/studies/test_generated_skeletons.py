@@ -2,18 +2,11 @@
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
-
 import numpy as np
 
-REPO = Path(__file__).resolve().parents[2]
+from tests.scripts import script_module
 
-spec = importlib.util.spec_from_file_location(
-    "generated_skeletons", REPO / "studies" / "generated_skeletons.py"
-)
-generated_skeletons = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(generated_skeletons)
+generated_skeletons = script_module("studies", "generated_skeletons")
 
 
 def test_near_duplicates_are_counted_by_the_relation_of_the_nearest_earlier_joint():

@@ -2,16 +2,9 @@
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
+from tests.scripts import script_module
 
-REPO = Path(__file__).resolve().parents[2]
-
-spec = importlib.util.spec_from_file_location(
-    "joint_count_spread", REPO / "studies" / "joint_count_spread.py"
-)
-joint_count_spread = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(joint_count_spread)
+joint_count_spread = script_module("studies", "joint_count_spread")
 
 
 def test_the_summary_of_two_shapes():
